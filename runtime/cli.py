@@ -1,0 +1,127 @@
+"""The `bige` command. Each command is a few lines over a library function; heavy imports are
+deferred into the commands so `bige --help` stays instant. Errors bige can explain (BigeError,
+file-system errors) print one line and exit with code 2, never a traceback."""
+
+from __future__ import annotations
+
+import json
+import logging
+import sys
+from pathlib import Path
+
+import click
+
+from .errors import BigeError
+
+
+class _Group(click.Group):
+    """A click group that turns explainable errors into one line and exit code 2."""
+
+    def invoke(self, ctx: click.Context) -> object:
+        try:
+            return super().invoke(ctx)
+        except BigeError as err:
+            click.echo(f"bige: error: {err}", err=True)
+            ctx.exit(2)
+        except OSError as err:
+            where = f"{err.filename}: " if err.filename else ""
+            click.echo(f"bige: error: {where}{err.strerror or err}", err=True)
+            ctx.exit(2)
+
+
+def _setup_logging(verbose: bool) -> None:
+    handler = logging.StreamHandler(sys.stderr)
+    handler.setFormatter(logging.Formatter("bige: %(levelname)s: %(message)s"))
+    logger = logging.getLogger("bige")
+    logger.handlers[:] = [handler]
+    logger.setLevel(logging.INFO if verbose else logging.WARNING)
+
+
+@click.group(cls=_Group, context_settings={"help_option_names": ["-h", "--help"]})
+@click.option("-v", "--verbose", is_flag=True, help="Log what is being done.")
+@click.version_option(package_name="bige")
+def main(verbose: bool) -> None:
+    """bige: biomechanics-informed generation of squats, on the CPU.
+
+    \b
+    Examples:
+      bige segment trial.mot --out reps --json
+      bige train dataset ../shared/data/trials/* --out cache/dataset
+    """
+    _setup_logging(verbose)
+
+
+_units = [
+    click.option("--in-degrees", "in_degrees", flag_value=True, default=None,
+                 help="Read rotations as degrees whatever the header says (or does not say)."),
+    click.option("--in-radians", "in_degrees", flag_value=False,
+                 help="Read rotations as radians whatever the header says."),
+]
+
+
+def _with_units(f):  # type: ignore[no-untyped-def]
+    for option in reversed(_units):
+        f = option(f)
+    return f
+
+
+@main.command(epilog="""\b
+Example:
+  bige segment squats1.mot --out reps --json
+  -> reps/squats1_rep1.mot ... and {"reps": [{"start": 0.32, "end": 1.49, "file": ...}, ...]}""")
+@click.argument("trial", type=click.Path(dir_okay=False, path_type=Path))
+@click.option("--out", "out", required=True, type=click.Path(file_okay=False, path_type=Path),
+              help="Folder for one .mot per repetition.")
+@click.option("--json", "as_json", is_flag=True, help="Print the reps as JSON.")
+@_with_units
+def segment(trial: Path, out: Path, as_json: bool, in_degrees: bool | None) -> None:
+    """Find the repetitions of a squat or sit-to-stand TRIAL and write one .mot per rep."""
+    from .motion_io import read_motion, write_motion
+    from .segment import find_reps
+
+    motion = read_motion(trial, in_degrees=in_degrees)
+    reps = find_reps(motion)
+    if not reps:
+        raise BigeError(f"{trial}: no squat or sit-to-stand repetition found")
+    listed = []
+    for number, rep in enumerate(reps, start=1):
+        path = out / f"{trial.stem}_rep{number}.mot"
+        part = motion.between(rep.start, rep.end).with_(name=path.stem)
+        write_motion(part, path)
+        listed.append({"start": round(rep.start, 4), "end": round(rep.end, 4), "file": str(path),
+                       "peak": round(rep.peak, 4), "depth_deg": round(rep.depth_deg, 1)})
+    if as_json:
+        click.echo(json.dumps({"reps": listed}, indent=1))
+    else:
+        for number, rep in enumerate(listed, start=1):
+            click.echo(f"rep {number}: {rep['start']:6.2f}-{rep['end']:6.2f} s  "
+                       f"knee {rep['depth_deg']:5.1f} deg  -> {rep['file']}")
+
+
+@main.group(cls=_Group)
+def train() -> None:
+    """Build datasets and train models (model training needs: pip install 'bige[train]')."""
+
+
+@train.command("dataset", epilog="""\b
+Example:
+  bige train dataset ../shared/data/trials/* --out cache/dataset --holdout opencap-processing_squat
+  (each SOURCE is an OpenCap session folder or a folder of one subject's trial .mot files)""")
+@click.argument("sources", nargs=-1, required=True,
+                type=click.Path(exists=True, file_okay=False, path_type=Path))
+@click.option("--out", required=True, type=click.Path(file_okay=False, path_type=Path),
+              help="Cache folder for reps.npz and manifest.json.")
+@click.option("--frames", default=100, show_default=True, help="Frames per rep (multiple of 4).")
+@click.option("--holdout", multiple=True, help="Subject(s) for the test split "
+              "[default: the last subject by name].")
+@click.option("--no-mirror", is_flag=True, help="Do not add mirrored copies.")
+def train_dataset(sources: tuple[Path, ...], out: Path, frames: int, holdout: tuple[str, ...],
+                  no_mirror: bool) -> None:
+    """Cut squat and sit-to-stand trials into reps of a fixed length, split by subject."""
+    from bige.training.dataset import DatasetConfig, build_dataset
+
+    config = DatasetConfig(n_frames=frames, holdout=holdout, mirror=not no_mirror)
+    manifest = build_dataset(list(sources), out, config)
+    click.echo(f"{manifest['n_reps']} reps ({config.n_frames} frames each) -> {out}")
+    for subject, counts in manifest["counts"].items():
+        click.echo(f"  {subject}: " + ", ".join(f"{k} {v}" for k, v in sorted(counts.items())))
