@@ -98,7 +98,9 @@ def segment(trial: Path, out: Path, as_json: bool, in_degrees: bool | None) -> N
                        f"knee {rep['depth_deg']:5.1f} deg  -> {rep['file']}")
 
 
-@main.group(cls=_Group)
+@main.group(cls=_Group, epilog="""\b
+Example:
+  bige train dataset ../shared/data/trials/* --out cache/dataset""")
 def train() -> None:
     """Build datasets and train models (model training needs: pip install 'bige[train]')."""
 
@@ -125,3 +127,7 @@ def train_dataset(sources: tuple[Path, ...], out: Path, frames: int, holdout: tu
     click.echo(f"{manifest['n_reps']} reps ({config.n_frames} frames each) -> {out}")
     for subject, counts in manifest["counts"].items():
         click.echo(f"  {subject}: " + ", ".join(f"{k} {v}" for k, v in sorted(counts.items())))
+
+
+if __name__ == "__main__":
+    main()

@@ -6,10 +6,12 @@ CRLF line endings; fields padded with spaces; trailing tabs; 33 or 35 coordinate
 order; OpenSim 4 state paths (`/jointset/hip_r/hip_flexion_r/value`); extra columns kept by name;
 irregular time steps.
 
-Units when the header does not say (old Storage files): the reader tries both readings and keeps
-the one under which fewer joint angles fall outside the model's coordinate ranges; on a tie it
-takes degrees, which is what the old Storage writers produced. It logs a warning either way, and
-`in_degrees=` (CLI: --in-degrees / --in-radians) overrides the guess.
+Units when the header does not say (old Storage files, which in practice hold degrees): the
+reader takes degrees if any joint angle exceeds 2*pi in magnitude, or if reading the values as
+radians would put more than 1 % of the joint-angle samples outside the model's coordinate ranges;
+radians otherwise (values that fit the model's ranges as radians would be a motion of under 2
+degrees as degrees). It logs a warning either way, and `in_degrees=` (CLI: --in-degrees /
+--in-radians) overrides the guess.
 
 The `_beta` (patella) columns are ignored on reading: they are tied to the knee angle. On writing
 they are the knee angle in radians even under inDegrees=yes, as OpenSim expects.
@@ -260,18 +262,18 @@ def _coordinate_name(label: str) -> str:
 
 
 def _guess_degrees(raw: np.ndarray) -> bool:
-    """Count joint-angle samples outside the model's ranges (with a 20 % margin) under each
-    reading; degrees wins ties."""
-
-    def outside(values: np.ndarray) -> int:
-        count = 0
-        for name, (low, high) in RANGES.items():
-            margin = 0.2 * (high - low)
-            column = values[:, INDEX[name]]
-            count += int(np.sum((column < low - margin) | (column > high + margin)))
-        return count
-
-    return outside(np.radians(raw)) <= outside(raw)
+    """Degrees when a joint angle exceeds 2*pi in magnitude (no joint of the model turns that
+    far) or when reading the values as radians puts more than 1 % of the joint-angle samples
+    outside the model's coordinate ranges (with a 20 % margin); radians otherwise."""
+    joints = [INDEX[name] for name in RANGES]
+    if np.abs(raw[:, joints]).max() > 2 * np.pi:
+        return True
+    outside = 0
+    for name, (low, high) in RANGES.items():
+        margin = 0.2 * (high - low)
+        column = raw[:, INDEX[name]]
+        outside += int(np.sum((column < low - margin) | (column > high + margin)))
+    return outside > 0.01 * raw.shape[0] * len(joints)
 
 
 # ---------------------------------------------------------------- writing

@@ -20,7 +20,6 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
-
 from bige.runtime.coordinates import COORDINATES, MUSCLES, mirror_coordinates, mirror_muscles
 from bige.runtime.errors import BigeError
 from bige.runtime.motion import Motion
