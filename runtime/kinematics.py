@@ -1,0 +1,135 @@
+"""Forward kinematics of a Skeleton in numpy: coordinates -> every body's pose in the ground frame.
+
+This is the project's single source of truth for forward kinematics: it is tested against
+OpenSim's own results (../shared/data/reference), and the PyTorch layer used in training (and
+exported to ONNX) is tested against it. Vectorised over all poses at once; the only Python loop
+is over the model's 22 joints.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .coordinates import COORDINATES
+from .errors import BigeError
+from .skeleton import Joint, Offset, Skeleton
+
+
+@dataclass(frozen=True)
+class Pose:
+    """FK results for poses of shape S (any leading shape, e.g. (frames,) or (batch, frames)).
+
+    body_positions:   S + (bodies, 3)      origin of each body frame in ground, metres
+    body_rotations:   S + (bodies, 3, 3)   each body frame's orientation in ground
+    joint_centers:    S + (joints, 3)      origin of each joint's child-side frame in ground
+    contact_points:   S + (contacts, 3)    the skeleton's foot points in ground
+    center_of_mass:   S + (3,)             whole-body centre of mass
+    """
+
+    body_positions: np.ndarray
+    body_rotations: np.ndarray
+    joint_centers: np.ndarray
+    contact_points: np.ndarray
+    center_of_mass: np.ndarray
+
+
+def euler_xyz(angles: tuple[float, float, float] | np.ndarray) -> np.ndarray:
+    """OpenSim's frame orientation: body-fixed X-Y-Z, R = Rx(a) Ry(b) Rz(c)."""
+    a, b, c = angles
+    return axis_rotation(np.array([1.0, 0, 0]), np.array(a)) @ axis_rotation(
+        np.array([0, 1.0, 0]), np.array(b)) @ axis_rotation(np.array([0, 0, 1.0]), np.array(c))
+
+
+def axis_rotation(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
+    """Rotation matrices (angle.shape + (3, 3)) about a unit axis (Rodrigues' formula)."""
+    axis = np.asarray(axis, dtype=np.float64)
+    axis = axis / np.linalg.norm(axis)
+    angle = np.asarray(angle, dtype=np.float64)
+    x, y, z = axis
+    cross = np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+    outer = np.outer(axis, axis)
+    cos, sin = np.cos(angle)[..., None, None], np.sin(angle)[..., None, None]
+    return cos * np.eye(3) + sin * cross + (1.0 - cos) * outer
+
+
+def _offset_transform(offset: Offset) -> tuple[np.ndarray, np.ndarray]:
+    return euler_xyz(offset.orientation), np.array(offset.translation, dtype=np.float64)
+
+
+def coordinate_values(skeleton: Skeleton, q: np.ndarray, names: tuple[str, ...]) -> dict[str, np.ndarray]:
+    """name -> values for every coordinate the joints use: the given ones plus the coupled ones."""
+    values = {name: q[..., i] for i, name in enumerate(names)}
+    for coupler in skeleton.couplers:
+        if coupler.independent in values:
+            values[coupler.dependent] = coupler.function(values[coupler.independent])
+    return values
+
+
+def _joint_motion(joint: Joint, values: dict[str, np.ndarray], shape: tuple[int, ...]):
+    """R_FM, p_FM of a joint's child frame M in its parent frame F."""
+    rotation = np.broadcast_to(np.eye(3), shape + (3, 3))
+    for axis in joint.rotations:
+        angle = _axis_value(axis, values, shape, joint)
+        if axis.coordinate is None and not np.any(angle):
+            continue
+        rotation = rotation @ axis_rotation(np.array(axis.axis), angle)
+    translation = np.zeros(shape + (3,))
+    for axis in joint.translations:
+        direction = np.asarray(axis.axis, dtype=np.float64)
+        direction = direction / np.linalg.norm(direction)
+        translation = translation + _axis_value(axis, values, shape, joint)[..., None] * direction
+    return rotation, translation
+
+
+def _axis_value(axis, values, shape, joint: Joint) -> np.ndarray:
+    if axis.coordinate is None:
+        return np.broadcast_to(axis.function(np.zeros(())), shape)
+    if axis.coordinate not in values:
+        raise BigeError(f"joint {joint.name} needs coordinate {axis.coordinate}, which is not given")
+    return axis.function(values[axis.coordinate])
+
+
+def forward_kinematics(
+    skeleton: Skeleton, q: np.ndarray, names: tuple[str, ...] = COORDINATES
+) -> Pose:
+    """Poses of every body for coordinates q (S + (len(names),)), radians and metres."""
+    q = np.asarray(q, dtype=np.float64)
+    if q.shape[-1] != len(names):
+        raise BigeError(f"forward kinematics needs {len(names)} coordinates, got {q.shape[-1]}")
+    shape = q.shape[:-1]
+    values = coordinate_values(skeleton, q, names)
+
+    rotations: dict[str, np.ndarray] = {"ground": np.broadcast_to(np.eye(3), shape + (3, 3))}
+    positions: dict[str, np.ndarray] = {"ground": np.zeros(shape + (3,))}
+    centers = []
+    for joint in skeleton.joints:
+        r_pf, p_pf = _offset_transform(joint.parent_offset)
+        r_bm, p_bm = _offset_transform(joint.child_offset)
+        r_gp, p_gp = rotations[joint.parent], positions[joint.parent]
+        r_fm, p_fm = _joint_motion(joint, values, shape)
+        r_gf = r_gp @ r_pf                                   # joint's parent frame in ground
+        p_gf = p_gp + np.einsum("...ij,j->...i", r_gp, p_pf)
+        r_gm = r_gf @ r_fm                                   # joint's child frame in ground
+        p_gm = p_gf + np.einsum("...ij,...j->...i", r_gf, p_fm)
+        r_gb = r_gm @ r_bm.T                                 # child body = M * inverse(offset)
+        p_gb = p_gm - np.einsum("...ij,j->...i", r_gb, p_bm)
+        rotations[joint.child], positions[joint.child] = r_gb, p_gb
+        centers.append(p_gm)
+
+    names_b = skeleton.body_names
+    body_r = np.stack([rotations[b] for b in names_b], axis=-3)
+    body_p = np.stack([positions[b] for b in names_b], axis=-2)
+    masses = np.array([b.mass for b in skeleton.bodies])
+    coms = np.array([b.mass_center for b in skeleton.bodies])
+    com_world = body_p + np.einsum("...bij,bj->...bi", body_r, coms)
+    com = np.einsum("...bi,b->...i", com_world, masses) / masses.sum()
+    if skeleton.contacts:
+        index = {b: i for i, b in enumerate(names_b)}
+        which = np.array([index[c.body] for c in skeleton.contacts])
+        local = np.array([c.location for c in skeleton.contacts])
+        contacts = body_p[..., which, :] + np.einsum("...cij,cj->...ci", body_r[..., which, :, :], local)
+    else:
+        contacts = np.zeros(shape + (0, 3))
+    return Pose(body_p, body_r, np.stack(centers, axis=-2), contacts, com)
