@@ -46,6 +46,7 @@ def main(verbose: bool) -> None:
     \b
     Examples:
       bige segment trial.mot --out reps --json
+      bige fk squat.mot --out squat_fk.npz
       bige train dataset ../shared/data/trials/* --out cache/dataset
     """
     _setup_logging(verbose)
@@ -96,6 +97,29 @@ def segment(trial: Path, out: Path, as_json: bool, in_degrees: bool | None) -> N
         for number, rep in enumerate(listed, start=1):
             click.echo(f"rep {number}: {rep['start']:6.2f}-{rep['end']:6.2f} s  "
                        f"knee {rep['depth_deg']:5.1f} deg  -> {rep['file']}")
+
+
+@main.command(epilog="""\b
+Example:
+  bige fk squat.mot --out squat_fk.npz
+  bige fk squat.mot --model subject_scaled.osim --out squat_fk.npz""")
+@click.argument("motion_file", metavar="MOTION.mot", type=click.Path(dir_okay=False, path_type=Path))
+@click.option("--model", type=click.Path(dir_okay=False, path_type=Path),
+              help="OpenSim model (.osim) [default: the generic LaiUhlrich2022 skeleton].")
+@click.option("--out", required=True, type=click.Path(dir_okay=False, path_type=Path),
+              help="Output .npz: time, bodies, positions, joint centres, foot points, COM.")
+@_with_units
+def fk(motion_file: Path, model: Path | None, out: Path, in_degrees: bool | None) -> None:
+    """Forward kinematics of a motion: every body, joint centre and foot point in the ground frame."""
+    from .kinematics import save_fk
+    from .motion_io import read_motion
+    from .skeleton import load_skeleton
+
+    motion = read_motion(motion_file, in_degrees=in_degrees)
+    skeleton = load_skeleton(model)
+    save_fk(out, motion, skeleton)
+    click.echo(f"{motion.n_frames} frames x {len(skeleton.bodies)} bodies, "
+               f"{len(skeleton.contacts)} foot points -> {out}")
 
 
 @main.group(cls=_Group, epilog="""\b

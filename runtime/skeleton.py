@@ -337,8 +337,37 @@ def _body(element: ET.Element, path: Path) -> Body:
     )
 
 
-def read_skeleton(path: str | Path) -> Skeleton:
-    """Parse an OpenSim model file into a Skeleton (raises BigeError naming the problem)."""
+# Foot contact points for models without contact spheres: the sphere centres of
+# LaiArnoldModified2017_contacts.osim (opencap-processing, Apache-2.0) in the right calcn/toes
+# frames of the generic model, radius 0.032 m; the left foot mirrors z. For a scaled model they are
+# scaled with the foot's mesh scale factors, as OpenSim's scale tool scales the foot.
+_GENERIC_FOOT_RIGHT = (
+    ("s1", "calcn", (0.0020926478348704948, -0.01, -0.004211699839237763)),
+    ("s2", "calcn", (0.16333229405263558, -0.01, -0.031605518401906396)),
+    ("s3", "calcn", (0.1463974212961392, -0.01, 0.05683719490744469)),
+    ("s4", "calcn", (0.07290600742617848, -0.01, 0.02901963283269722)),
+    ("s5", "toes", (0.06604336817245036, -0.01, -0.02064989931298611)),
+    ("s6", "toes", (0.04953252612933777, -0.01, 0.06808736281659178)),
+)
+FOOT_SPHERE_RADIUS = 0.032
+
+
+def generic_foot_contacts(bodies: dict[str, Body]) -> tuple[ContactPoint, ...]:
+    points = []
+    for side, sign in (("r", 1.0), ("l", -1.0)):
+        for name, segment, (x, y, z) in _GENERIC_FOOT_RIGHT:
+            body = f"{segment}_{side}"
+            sx, sy, sz = bodies[body].scale if body in bodies else (1.0, 1.0, 1.0)
+            points.append(ContactPoint(f"{name}_{side}", body, (x * sx, y * sy, sign * z * sz),
+                                       FOOT_SPHERE_RADIUS * sx))
+    return tuple(points)
+
+
+def read_skeleton(path: str | Path, foot_contacts: bool = True) -> Skeleton:
+    """Parse an OpenSim model file into a Skeleton (raises BigeError naming the problem).
+
+    foot_contacts: when the model has no contact spheres, add the generic foot points (scaled to
+    the model's feet) so every skeleton has foot contact points."""
     path = Path(path)
     try:
         root = ET.parse(path).getroot()
@@ -388,6 +417,8 @@ def read_skeleton(path: str | Path) -> Skeleton:
                      float(s.findtext("radius") or 0.0))
         for s in model.iter("ContactSphere")
     )
+    if not contacts and foot_contacts and {"calcn_r", "calcn_l", "toes_r", "toes_l"} <= set(bodies):
+        contacts = generic_foot_contacts(bodies)
     coordinates = tuple(c.get("name", "") for j in joint_set for c in j.iter("Coordinate"))
     return Skeleton(
         name=model.get("name", path.stem),
@@ -401,3 +432,17 @@ def read_skeleton(path: str | Path) -> Skeleton:
 
 __all__ = ["Skeleton", "Body", "Joint", "Axis", "Offset", "Function", "Coupler", "ContactPoint",
            "read_skeleton", "simm_spline", "simm_spline_coefficients"]
+
+
+def default_skeleton() -> Skeleton:
+    """OpenCap's generic LaiUhlrich2022 skeleton, shipped with the runtime
+    (made by scripts/make_default_skeleton.py)."""
+    from importlib.resources import files
+
+    text = files("bige.runtime").joinpath("data/LaiUhlrich2022.skeleton.json").read_text()
+    return Skeleton.from_json(text)
+
+
+def load_skeleton(model: str | Path | None) -> Skeleton:
+    """A skeleton from a .osim model, or the default one when `model` is None."""
+    return default_skeleton() if model is None else read_skeleton(model)
