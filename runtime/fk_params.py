@@ -104,7 +104,7 @@ def pack(skeleton: Skeleton, coordinates: tuple[str, ...] = COORDINATES) -> tupl
     body_index = {b.name: i for i, b in enumerate(skeleton.bodies)}
     joints = []
     for joint in skeleton.joints:
-        def axes(group):  # type: ignore[no-untyped-def]
+        def axes(group, joint=joint):  # type: ignore[no-untyped-def]
             slots = []
             for a in group:
                 if a.coordinate is not None and a.coordinate not in sources:
@@ -126,7 +126,9 @@ def pack(skeleton: Skeleton, coordinates: tuple[str, ...] = COORDINATES) -> tupl
         ))
     masses = packer.add([b.mass for b in skeleton.bodies])
     centers = packer.add([b.mass_center for b in skeleton.bodies])
-    contacts = packer.add([c.location for c in skeleton.contacts]) if skeleton.contacts else len(packer.values)
+    contacts = len(packer.values)
+    if skeleton.contacts:
+        contacts = packer.add([c.location for c in skeleton.contacts])
     layout = Layout(
         coordinates=tuple(coordinates),
         coupled=tuple(coupled),

@@ -117,7 +117,8 @@ class ForwardKinematics(nn.Module):
         k = self._axis_index[axis]
         cos, sin = torch.cos(angle)[:, None, None], torch.sin(angle)[:, None, None]
         eye = torch.eye(3, dtype=angle.dtype, device=angle.device)
-        return cos * eye + sin * self.axis_cross[k].to(angle.dtype) + (1 - cos) * self.axis_outer[k].to(angle.dtype)
+        cross, outer = self.axis_cross[k].to(angle.dtype), self.axis_outer[k].to(angle.dtype)
+        return cos * eye + sin * cross + (1 - cos) * outer
 
     @staticmethod
     def _function(slot: FunctionSlot, values: list[Tensor], p: Tensor, n: int) -> Tensor:
