@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
+
 from bige.runtime.fk_params import pack
 from bige.runtime.skeleton import Skeleton
 from bige.training.fk import ForwardKinematics

@@ -153,5 +153,39 @@ def train_dataset(sources: tuple[Path, ...], out: Path, frames: int, holdout: tu
         click.echo(f"  {subject}: " + ", ".join(f"{k} {v}" for k, v in sorted(counts.items())))
 
 
+@train.command("activations", epilog="""\b
+Example:
+  bige train activations cache/dataset --generic-model ../shared/data/models/LaiUhlrich2022.osim
+  (resumable: reps already in cache/dataset/activations/ are not recomputed)""")
+@click.argument("dataset", type=click.Path(exists=True, file_okay=False, path_type=Path))
+@click.option("--generic-model", required=True, type=click.Path(dir_okay=False, path_type=Path),
+              help="Model for subjects without a scaled model (LaiUhlrich2022.osim).")
+@click.option("--physiology/--no-physiology", default=False, show_default=True,
+              help="Static optimisation with muscle force-length-velocity (off matches OpenCap's "
+                   "muscle-driven amplitudes better).")
+@click.option("--jobs", default=2, show_default=True, help="Reps optimised in parallel.")
+def train_activations(dataset: Path, generic_model: Path, physiology: bool, jobs: int) -> None:
+    """Muscle activations for every rep of a dataset by OpenSim static optimisation."""
+    from .errors import require
+
+    require("opensim", "opensim")
+    from bige.training.activations import build_activations, plan
+
+    total = len(plan(dataset, generic_model, physiology))
+    done = [0]
+
+    def progress(info: dict) -> None:
+        done[0] += 1
+        flag = "  FLAGGED" if info["flagged"] else ""
+        click.echo(f"[{done[0]}] {info['key']}: {info['seconds']:.0f} s, GRF {info['grf']}, "
+                   f"residual {info['peak_residual_force_n']:.0f} N / "
+                   f"{info['peak_residual_moment_nm']:.0f} N m, reserve "
+                   f"{info['peak_reserve_nm']:.1f} N m{flag}", err=False)
+
+    click.echo(f"{total} reps in the dataset need static optimisation")
+    summary = build_activations(dataset, generic_model, physiology, jobs, progress)
+    click.echo(json.dumps(summary, indent=1))
+
+
 if __name__ == "__main__":
     main()

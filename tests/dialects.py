@@ -6,6 +6,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+
 from bige.runtime.coordinates import BETA, COLUMNS_35, COORDINATES, INDEX, IS_ROTATION
 from bige.runtime.motion import Motion
 

@@ -9,10 +9,11 @@ from pathlib import Path
 
 import click
 import pytest
-from bige.runtime import read_motion
-from bige.runtime.cli import main
 from click.testing import CliRunner
 from conftest import data_path
+
+from bige.runtime import read_motion
+from bige.runtime.cli import main
 
 
 def _commands(group: click.Group, prefix: tuple[str, ...] = ()):

@@ -9,13 +9,14 @@ from pathlib import Path
 import dialects
 import numpy as np
 import pytest
+from conftest import data_path
+
 from bige.runtime import MUSCLES, read_motion
 from bige.runtime.coordinates import mirror_coordinates
 from bige.runtime.errors import BigeError
 from bige.runtime.opencap import load_session
 from bige.runtime.segment import find_reps
 from bige.training.dataset import DatasetConfig, activity_of, build_dataset, load_dataset
-from conftest import data_path
 
 
 def make_session(root: Path, layout: str = "Kinematics", with_dynamics: bool = True) -> Path:
@@ -114,6 +115,9 @@ def test_shared_dataset_split_mirror_and_determinism(tmp_path: Path) -> None:
     assert not arrays["mirrored"][arrays["split"] == "test"].any()
     assert arrays["q"].shape[1:] == (100, 33) and np.isfinite(arrays["q"]).all()
     assert (arrays["duration"] > 0.8).all() and (arrays["duration"] < 4).all()
+    # canonical place: every rep starts at pelvis_tx = pelvis_tz = 0, the lab offset kept aside
+    np.testing.assert_array_equal(arrays["q"][:, 0, [3, 5]], 0.0)
+    assert np.abs(arrays["origin"]).max() > 0.1
 
     # every mirrored copy follows its original, and mirroring it back gives the original
     for i in np.flatnonzero(arrays["mirrored"]):

@@ -6,11 +6,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import data_path
+from test_kinematics import REFERENCES, reference_poses
+
 from bige.runtime.fk_params import pack
 from bige.runtime.kinematics import forward_kinematics
 from bige.runtime.skeleton import default_skeleton, read_skeleton
-from conftest import data_path
-from test_kinematics import REFERENCES, reference_poses
 
 torch = pytest.importorskip("torch", reason="the train extra (torch) is not installed")
 from bige.training.fk import ForwardKinematics  # noqa: E402

@@ -9,10 +9,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from bige.runtime import Motion, MotionFileError, read_motion
 from conftest import SQUAT_TRIALS, data_path
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+
+from bige.runtime import Motion, MotionFileError, read_motion
 
 SNIPPETS = ["nan", "inf", "-", "abc", "\t", "\t\t", " ", "\n", "\r\n", "endheader", "=",
             "inDegrees=no", "nRows=7", "nColumns=1", "time", "1e400", "0x1F", "é", "\x00", ","]

@@ -9,6 +9,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import data_path
+
 from bige.runtime import read_motion
 from bige.runtime.coordinates import mirror_coordinates
 from bige.runtime.errors import BigeError
@@ -19,7 +21,6 @@ from bige.runtime.skeleton import (
     read_skeleton,
     simm_spline,
 )
-from conftest import data_path
 
 MODELS = [
     "models/LaiUhlrich2022.osim",

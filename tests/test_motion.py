@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+
 from bige.runtime import Motion, read_motion
 from bige.runtime.coordinates import COORDINATES, INDEX, mirror_coordinates
 

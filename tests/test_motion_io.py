@@ -8,10 +8,11 @@ from pathlib import Path
 import dialects
 import numpy as np
 import pytest
+from conftest import SHARED_DATA, data_path
+
 from bige.runtime import COORDINATES, MotionFileError, read_motion, read_table, write_motion
 from bige.runtime.coordinates import INDEX, IS_ROTATION
 from bige.runtime.motion import Motion
-from conftest import SHARED_DATA, data_path
 
 ALL_TRIALS = sorted(
     str(p.relative_to(SHARED_DATA)) for p in (SHARED_DATA / "trials").rglob("*.mot")

@@ -4,11 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import SQUAT_TRIALS, data_path
+from scipy.signal import find_peaks
+
 from bige.runtime import Motion, read_motion
 from bige.runtime.coordinates import INDEX
 from bige.runtime.segment import find_reps, knee_flexion_deg, smooth
-from conftest import SQUAT_TRIALS, data_path
-from scipy.signal import find_peaks
 
 
 @pytest.mark.parametrize("relative", SQUAT_TRIALS)

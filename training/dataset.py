@@ -5,6 +5,11 @@ training subjects' reps get left-right mirrored copies (augmentation; mirroring 
 identity). The result is a cache folder with `reps.npz` and a small `manifest.json`; building
 twice from the same inputs gives the same arrays (no randomness, inputs taken in sorted order).
 
+Reps are put in a canonical place: pelvis_tx and pelvis_tz start at zero (the lab position
+removed, a rigid horizontal translation; `origin` keeps what was removed). Heading is left as
+recorded: a global yaw cannot be folded into pelvis_rotation exactly (the pelvis rotates z-x-y),
+and the shared subjects all face +x (mean pelvis rotation within 2 degrees).
+
 Frames per rep: 100 by default. The VQ-VAE downsamples twice by 2, so the length must be divisible
 by 4 (the paper's 101 is not); 100 frames over a 1.2-2.2 s rep is 45-85 Hz, near the 60 Hz of the
 paper's data, and gives 25 tokens per motion.
@@ -20,7 +25,8 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
-from bige.runtime.coordinates import COORDINATES, MUSCLES, mirror_coordinates, mirror_muscles
+
+from bige.runtime.coordinates import COORDINATES, INDEX, MUSCLES, mirror_coordinates, mirror_muscles
 from bige.runtime.errors import BigeError
 from bige.runtime.motion import Motion
 from bige.runtime.motion_io import atomic_write_text, motion_from_table, read_motion, read_table
@@ -125,7 +131,7 @@ def build_dataset(sources: list[Path], out: Path, config: DatasetConfig = Datase
         raise BigeError(f"--holdout {', '.join(sorted(unknown))}: no such subject ({', '.join(subjects)})")
 
     records: list[RepRecord] = []
-    q_list, durations, acts = [], [], []
+    q_list, durations, acts, origins = [], [], [], []
     for session in sessions:
         split = "test" if session.subject in holdout else "train"
         for trial, activity, motion, path in _load_trials(session, config.activities):
@@ -134,12 +140,17 @@ def build_dataset(sources: list[Path], out: Path, config: DatasetConfig = Datase
             for number, rep in enumerate(reps, start=1):
                 cut = motion.between(rep.start, rep.end)
                 fixed = cut.resample_frames(config.n_frames)
+                offset = fixed.q[0, [INDEX["pelvis_tx"], INDEX["pelvis_tz"]]].copy()
+                q_fixed = fixed.q.copy()
+                q_fixed[:, [INDEX["pelvis_tx"], INDEX["pelvis_tz"]]] -= offset
+                fixed = fixed.with_(q=q_fixed)
                 activation = _activations_for(session, trial, fixed)
                 variants = [(False, fixed.q, activation)]
                 if config.mirror and split == "train":
                     mirrored = None if activation is None else mirror_muscles(activation)
                     variants.append((True, mirror_coordinates(fixed.q), mirrored))
                 for is_mirror, q, a in variants:
+                    origins.append(offset * np.array([1.0, -1.0 if is_mirror else 1.0]))
                     records.append(RepRecord(session.subject, trial, activity, str(path), number,
                                              rep.start, rep.end, is_mirror, split))
                     q_list.append(q)
@@ -155,6 +166,7 @@ def build_dataset(sources: list[Path], out: Path, config: DatasetConfig = Datase
     arrays = {
         "q": q_all,
         "duration": np.array(durations, dtype=np.float32),
+        "origin": np.array(origins, dtype=np.float32),                # (N, 2) removed tx, tz
         "activations": act_all,
         "has_activations": has_act,
         "mirrored": np.array([r.mirrored for r in records]),
@@ -163,11 +175,6 @@ def build_dataset(sources: list[Path], out: Path, config: DatasetConfig = Datase
         "trial": np.array([r.trial for r in records]),
         "activity": np.array([r.activity for r in records]),
     }
-    digest = hashlib.sha256()
-    for key in sorted(arrays):
-        digest.update(key.encode())
-        digest.update(np.ascontiguousarray(arrays[key]).tobytes())
-
     manifest = {
         "format_version": FORMAT_VERSION,
         "config": asdict(config) | {"holdout": list(holdout)},
@@ -180,16 +187,29 @@ def build_dataset(sources: list[Path], out: Path, config: DatasetConfig = Datase
                                                   "model": str(s.model) if s.model else None}
                      for s in sessions},
         "activation_source": "opencap muscle-driven" if has_act.any() else None,
-        "content_sha256": digest.hexdigest(),
         "reps": [asdict(r) for r in records],
     }
+    write_dataset(out, arrays, manifest)
+    return manifest
+
+
+def content_hash(arrays: dict[str, np.ndarray]) -> str:
+    digest = hashlib.sha256()
+    for key in sorted(arrays):
+        digest.update(key.encode())
+        digest.update(np.ascontiguousarray(arrays[key]).tobytes())
+    return digest.hexdigest()
+
+
+def write_dataset(out: Path, arrays: dict[str, np.ndarray], manifest: dict) -> None:
+    """reps.npz and manifest.json (with the arrays' content hash), each written then renamed."""
+    manifest["content_sha256"] = content_hash(arrays)
     out.mkdir(parents=True, exist_ok=True)
     tmp = out / ".reps.npz.tmp"
     with open(tmp, "wb") as f:
         np.savez(f, **arrays)
     tmp.replace(out / "reps.npz")
     atomic_write_text(out / "manifest.json", json.dumps(manifest, indent=1) + "\n")
-    return manifest
 
 
 def _counts(records: list[RepRecord]) -> dict[str, dict[str, int]]:

@@ -13,9 +13,10 @@ from __future__ import annotations
 
 import numpy as np
 import torch
+from torch import Tensor, nn
+
 from bige.runtime.fk_params import FunctionSlot, Layout, pack
 from bige.runtime.skeleton import Skeleton
-from torch import Tensor, nn
 
 
 class ForwardKinematics(nn.Module):
