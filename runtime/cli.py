@@ -187,5 +187,45 @@ def train_activations(dataset: Path, generic_model: Path, physiology: bool, jobs
     click.echo(json.dumps(summary, indent=1))
 
 
+@train.command("vqvae", epilog="""\b
+Example:
+  bige train vqvae --dataset cache/dataset --out cache/models
+  torchrun --nproc_per_node 2 -m bige.training.train_vqvae --dataset cache/dataset --out cache/models""")
+@click.option("--dataset", required=True, type=click.Path(exists=True, file_okay=False, path_type=Path))
+@click.option("--out", required=True, type=click.Path(file_okay=False, path_type=Path))
+@click.option("--iterations", default=6000, show_default=True)
+@click.option("--resume", is_flag=True, help="Continue from OUT/vqvae.pt.")
+def train_vqvae(dataset: Path, out: Path, iterations: int, resume: bool) -> None:
+    """Train the VQ-VAE over joint kinematics (checkpoints in OUT/vqvae.pt)."""
+    from .errors import require
+
+    require("torch", "train")
+    from bige.training.train_vqvae import TrainConfig, train
+
+    logging.getLogger("bige").setLevel(logging.INFO)
+    metrics = train(dataset, out, TrainConfig(iterations=iterations), resume=resume)
+    click.echo(json.dumps(metrics))
+
+
+@train.command("surrogate", epilog="""\b
+Example:
+  bige train surrogate --dataset cache/dataset --vqvae cache/models/vqvae.pt --out cache/models""")
+@click.option("--dataset", required=True, type=click.Path(exists=True, file_okay=False, path_type=Path))
+@click.option("--vqvae", required=True, type=click.Path(exists=True, dir_okay=False, path_type=Path),
+              help="The VQ-VAE checkpoint (its normalisation is shared).")
+@click.option("--out", required=True, type=click.Path(file_okay=False, path_type=Path))
+@click.option("--epochs", default=400, show_default=True)
+def train_surrogate_command(dataset: Path, vqvae: Path, out: Path, epochs: int) -> None:
+    """Train the muscle surrogate on the dataset's activations (OUT/surrogate.pt)."""
+    from .errors import require
+
+    require("torch", "train")
+    from bige.training.train_surrogate import SurrogateTrainConfig, train_surrogate
+
+    logging.getLogger("bige").setLevel(logging.INFO)
+    report = train_surrogate(dataset, vqvae, out, SurrogateTrainConfig(epochs=epochs))
+    click.echo(json.dumps(report, indent=1))
+
+
 if __name__ == "__main__":
     main()
