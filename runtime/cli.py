@@ -227,5 +227,129 @@ def train_surrogate_command(dataset: Path, vqvae: Path, out: Path, epochs: int) 
     click.echo(json.dumps(report, indent=1))
 
 
+# ---------------------------------------------------------------- the runtime's main job
+
+_constraint_options = [
+    click.option("--preset", default=None, help="A shipped preset (bige presets) "
+                 "[default: vasmed_025_035]."),
+    click.option("--constraints", "constraints_file", type=click.Path(dir_okay=False, path_type=Path),
+                 default=None, help="A constraints TOML file (instead of --preset)."),
+]
+
+
+def _with_constraints(f):  # type: ignore[no-untyped-def]
+    for option in reversed(_constraint_options):
+        f = option(f)
+    return f
+
+
+def _load_constraints(preset: str | None, constraints_file: Path | None):  # type: ignore[no-untyped-def]
+    from .constraints import load_constraints, load_preset
+
+    if preset and constraints_file:
+        raise BigeError("give either --preset or --constraints, not both")
+    return load_constraints(constraints_file) if constraints_file else load_preset(preset or "vasmed_025_035")
+
+
+@main.command(epilog="""\b
+Example:
+  bige presets""")
+def presets() -> None:
+    """List the shipped constraint presets."""
+    from .constraints import presets as shipped
+
+    for name, c in shipped().items():
+        extra = f", knee >= {c.depth_min_deg:g} deg" if c.depth_min_deg else ""
+        click.echo(f"{name:18s} {c.muscle} in [{c.activation_band[0]:g}, {c.activation_band[1]:g}]"
+                   f"{extra}: {c.description}")
+
+
+@main.command(epilog="""\b
+Example:
+  bige info                 (the embedded default bundle)
+  bige info cache/bundle""")
+@click.argument("bundle", required=False, type=click.Path(file_okay=False, path_type=Path))
+def info(bundle: Path | None) -> None:
+    """Describe a model bundle (the embedded default without an argument)."""
+    from .bundle import Bundle
+
+    b = Bundle.open(bundle)
+    m = b.manifest
+    click.echo(f"bundle {b.path}")
+    v = m["versions"]
+    click.echo(f"  format {m['format_version']}, bige {v['bige']}, torch {v['torch']}, opset {v['opset']}")
+    click.echo(f"  {m['frames']} frames = {m['tokens']} tokens x {m['codes']} codes of dim {m['code_dim']}; "
+               f"duration {m['duration']['median_s']:.2f} s (median rep)")
+    click.echo(f"  trained on {m['training_data']['n_reps']} reps; held out: "
+               f"{', '.join(m['training_data']['holdout'])}")
+    source = m["training_data"].get("activation_source") or {}
+    if source:
+        click.echo(f"  activations: {source.get('method')}, muscle physiology "
+                   f"{'on' if source.get('muscle_physiology') else 'off'}")
+    report = m["models"].get("surrogate_report") or {}
+    if report:
+        click.echo(f"  surrogate on held-out reps: mean R2 over 80 muscles {report['mean_r2_all80']}")
+    for name, digest in m["files"].items():
+        click.echo(f"  {name:24s} {digest[:16]}  {(b.path / name).stat().st_size / 1e6:6.2f} MB")
+
+
+@main.command(epilog="""\b
+Example:
+  bige generate --preset vasmed_035_045 --n 20 --out samples
+  bige generate --constraints my_squat.toml --n 5 --seed 3 --threads 2 --out samples""")
+@click.option("--bundle", type=click.Path(file_okay=False, path_type=Path), default=None,
+              help="Model bundle [default: the embedded one].")
+@_with_constraints
+@click.option("--n", "count", default=20, show_default=True, help="Samples to generate.")
+@click.option("--seed", default=0, show_default=True)
+@click.option("--out", required=True, type=click.Path(file_okay=False, path_type=Path))
+@click.option("--threads", default=1, show_default=True, help="onnxruntime threads.")
+@click.option("--method", type=click.Choice(["cma", "categorical"]), default="cma", show_default=True)
+@click.option("--generations", default=40, show_default=True, help="CMA-ES generations.")
+def generate(bundle: Path | None, preset: str | None, constraints_file: Path | None, count: int,
+             seed: int, out: Path, threads: int, method: str, generations: int) -> None:
+    """Guided search for squats that meet the constraints; writes .mot files and scores.json."""
+    import numpy as np
+
+    from .bundle import Bundle
+    from .generate import write_samples
+    from .objective import Objective
+    from .search import SearchConfig, search
+
+    constraints = _load_constraints(preset, constraints_file)
+    b = Bundle.open(bundle, threads=threads)
+    config = SearchConfig(method=method, generations=generations, seed=seed)
+    objective = Objective(constraints, bank=b.bank)
+    with click.progressbar(length=config.generations + config.refine_steps, label="searching",
+                           file=sys.stderr) as bar:
+        last = [0]
+
+        def progress(done: int, total: int) -> None:
+            bar.update(done - last[0])
+            last[0] = done
+
+        samples, timing = search(b, objective, count, config, progress=progress)
+    per_sample = [{"objective": s.objective, "terms": s.terms, "met": s.met, "trace": s.trace,
+                   "codes": s.codes.tolist()} for s in samples]
+    scores = write_samples(out, np.stack([s.q for s in samples]), np.stack([s.activations for s in samples]),
+                           b.duration, constraints, per_sample,
+                           {"search": {"method": method, "generations": generations, "seed": seed,
+                                       "threads": threads, **{k: round(v, 3) if isinstance(v, float) else v
+                                                              for k, v in timing.items()}},
+                            "bundle": str(b.path)})
+    summary = scores["summary"]
+    click.echo(f"{summary['n']} samples -> {out}  ({timing['wall_s']:.1f} s)")
+    click.echo(f"  constraints met: {summary['all_constraints_met']}/{summary['n']}  "
+               f"({constraints.muscle} in [{constraints.activation_band[0]:g}, "
+               f"{constraints.activation_band[1]:g}]: {summary['activation_band_met']}/{summary['n']})")
+    for row in scores["samples"][:5]:
+        t3 = row["table3"]
+        click.echo(f"  {row['file']}: objective {row['objective']:.3f}, "
+                   f"tilt {t3['pelvis_tilt_deg']:.1f} deg, asymmetry {t3['asymmetry_deg']:.1f} deg, "
+                   f"constraint {t3['constraint']:.3f}, met {all(row['met'].values())}")
+    if summary["n"] > 5:
+        click.echo(f"  ... (all {summary['n']} in {out / 'scores.json'})")
+
+
 if __name__ == "__main__":
     main()

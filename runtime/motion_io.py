@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .coordinates import BETA, COLUMNS_35, COORDINATES, INDEX, IS_ROTATION, RANGES
+from .coordinates import BETA, COLUMNS_35, COORDINATES, INDEX, IS_ROTATION, MUSCLES, RANGES
 from .errors import MotionFileError
 from .motion import Motion
 
@@ -318,6 +318,39 @@ def write_motion(
     body = "\n".join("\t".join(f"{v:16.8f}" for v in row) for row in table) + "\n"
     atomic_write_text(path, head + body)
     return path
+
+
+def write_table(path: str | os.PathLike[str], labels: list[str] | tuple[str, ...], table: np.ndarray,
+                in_degrees: bool = False) -> Path:
+    """A generic OpenSim storage file (time first), e.g. activations or ground reaction forces."""
+    path = Path(path)
+    if table.ndim != 2 or table.shape[1] != len(labels) or labels[0] != "time":
+        raise ValueError("write_table needs (rows, columns) data and labels starting with 'time'")
+    head = (f"{path.stem}\nversion=1\nnRows={table.shape[0]}\nnColumns={table.shape[1]}\n"
+            f"inDegrees={'yes' if in_degrees else 'no'}\nendheader\n" + "\t".join(labels) + "\n")
+    body = "\n".join("\t".join(f"{v:.8f}" for v in row) for row in table) + "\n"
+    atomic_write_text(path, head + body)
+    return path
+
+
+def write_activations(path: str | os.PathLike[str], time: np.ndarray, activations: np.ndarray) -> Path:
+    """Muscle activations (T, 80) with OpenSim's naming: one `<muscle>/activation` column each."""
+    labels = ["time"] + [f"{m}/activation" for m in MUSCLES]
+    return write_table(path, labels, np.column_stack([time, activations]))
+
+
+def read_activations(path: str | os.PathLike[str]) -> np.ndarray:
+    """(T, 80) activations from a file with `<muscle>/activation` (or bare muscle) columns."""
+    table = read_table(path)
+    columns = []
+    for muscle in MUSCLES:
+        for label in (f"{muscle}/activation", f"/forceset/{muscle}/activation", muscle):
+            if label in table.labels:
+                columns.append(table.column(label))
+                break
+        else:
+            raise MotionFileError(path, f"no activation column for muscle {muscle}")
+    return np.column_stack(columns)
 
 
 def atomic_write_text(path: Path, text: str) -> None:

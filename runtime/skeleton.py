@@ -165,6 +165,24 @@ class Skeleton:
     def from_json(text: str) -> Skeleton:
         return Skeleton.from_dict(json.loads(text))
 
+    def chain_to(self, bodies: set[str]) -> Skeleton:
+        """Only the joints that place `bodies` (and their ancestors), and the contact points on
+        them. Forward kinematics of the foot chain (pelvis to toes, 11 of the 22 bodies) is all
+        the search's sliding term needs; its centre of mass is that of the chain only."""
+        parent = {j.child: j.parent for j in self.joints}
+        keep: set[str] = set()
+        for body in bodies:
+            while body != "ground" and body not in keep:
+                keep.add(body)
+                body = parent[body]
+        joints = tuple(j for j in self.joints if j.child in keep)
+        return Skeleton(self.name, tuple(b for b in self.bodies if b.name in keep), joints,
+                        self.couplers, self.coordinates,
+                        tuple(c for c in self.contacts if c.body in keep))
+
+    def foot_chain(self) -> Skeleton:
+        return self.chain_to({c.body for c in self.contacts})
+
     def with_contacts(self, contacts: tuple[ContactPoint, ...]) -> Skeleton:
         return Skeleton(self.name, self.bodies, self.joints, self.couplers, self.coordinates,
                         contacts)

@@ -24,10 +24,16 @@ from pathlib import Path
 
 import numpy as np
 
-from bige.runtime.coordinates import MUSCLES, mirror_muscles
+from bige.runtime.coordinates import mirror_muscles
 from bige.runtime.errors import BigeError
 from bige.runtime.motion import Motion
-from bige.runtime.motion_io import atomic_write_text, read_motion, read_table
+from bige.runtime.motion_io import (
+    atomic_write_text,
+    read_activations,
+    read_motion,
+    read_table,
+    write_activations,
+)
 from bige.runtime.skeleton import read_skeleton
 from bige.training.dataset import load_dataset, write_dataset
 from bige.training.grf import GroundForces, estimate_grf, measured_grf
@@ -145,21 +151,6 @@ def run_job(job: RepJob, folder: Path) -> dict:
     }
     atomic_write_text(folder / f"{job.key}.json", json.dumps(info, indent=1) + "\n")
     return info
-
-
-def write_activations(path: Path, time: np.ndarray, activations: np.ndarray) -> Path:
-    labels = ["time"] + [f"{m}/activation" for m in MUSCLES]
-    table = np.column_stack([time, activations])
-    head = (f"{path.stem}\nversion=1\nnRows={table.shape[0]}\nnColumns={table.shape[1]}\n"
-            "inDegrees=no\nendheader\n" + "\t".join(labels) + "\n")
-    body = "\n".join("\t".join(f"{v:.8f}" for v in row) for row in table) + "\n"
-    atomic_write_text(path, head + body)
-    return path
-
-
-def read_activations(path: Path) -> np.ndarray:
-    table = read_table(path)
-    return np.column_stack([table.column(f"{m}/activation") for m in MUSCLES])
 
 
 def plan(dataset_dir: Path, generic_model: Path, physiology: bool = False,

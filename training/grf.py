@@ -27,7 +27,7 @@ import numpy as np
 from bige.runtime.errors import BigeError
 from bige.runtime.kinematics import forward_kinematics
 from bige.runtime.motion import Motion
-from bige.runtime.motion_io import Table, atomic_write_text
+from bige.runtime.motion_io import Table, write_table
 from bige.runtime.skeleton import Skeleton
 
 GRAVITY = np.array([0.0, -9.80665, 0.0])
@@ -142,13 +142,7 @@ def write_grf(forces: GroundForces, path: Path) -> Path:
     for foot in range(2):
         for part in (forces.force, forces.point, forces.torque):
             columns.extend(part[:, foot, k] for k in range(3))
-    table = np.column_stack(columns)
-    labels = ("time",) + GRF_LABELS
-    head = (f"{path.stem}\nversion=1\nnRows={table.shape[0]}\nnColumns={table.shape[1]}\n"
-            "inDegrees=no\nendheader\n" + "\t".join(labels) + "\n")
-    body = "\n".join("\t".join(f"{v:.8f}" for v in row) for row in table) + "\n"
-    atomic_write_text(path, head + body)
-    return path
+    return write_table(path, ("time",) + GRF_LABELS, np.column_stack(columns))
 
 
 def measured_grf(table: Table) -> GroundForces:
