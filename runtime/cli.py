@@ -351,5 +351,77 @@ def generate(bundle: Path | None, preset: str | None, constraints_file: Path | N
         click.echo(f"  ... (all {summary['n']} in {out / 'scores.json'})")
 
 
+@main.command("export", epilog="""\b
+Example:
+  bige export --checkpoints cache/models --dataset cache/dataset --out cache/bundle""")
+@click.option("--checkpoints", required=True, type=click.Path(exists=True, file_okay=False, path_type=Path),
+              help="Folder with vqvae.pt and surrogate.pt.")
+@click.option("--dataset", required=True, type=click.Path(exists=True, file_okay=False, path_type=Path),
+              help="The dataset they were trained on (proximity bank, summary).")
+@click.option("--out", required=True, type=click.Path(file_okay=False, path_type=Path))
+@click.option("--model", type=click.Path(exists=True, dir_okay=False, path_type=Path), default=None,
+              help="OpenSim model for the bundle's skeleton [default: generic LaiUhlrich2022].")
+def export_command(checkpoints: Path, dataset: Path, out: Path, model: Path | None) -> None:
+    """Export trained models to an ONNX bundle the runtime reads without torch."""
+    from .errors import require
+
+    require("torch", "train")
+    require("onnx", "train")
+    from bige.export.bundle import export_bundle
+
+    from .skeleton import load_skeleton
+
+    manifest = export_bundle(checkpoints, dataset, out, load_skeleton(model))
+    click.echo(f"bundle -> {out} ({len(manifest['files'])} files, "
+               f"{sum((out / f).stat().st_size for f in manifest['files']) / 1e6:.1f} MB)")
+
+
+@train.command("guide", epilog="""\b
+Example:
+  bige train guide --models cache/models --dataset cache/dataset --preset vasmed_035_045 --out guided""")
+@click.option("--models", required=True, type=click.Path(exists=True, file_okay=False, path_type=Path),
+              help="Folder with vqvae.pt and surrogate.pt.")
+@click.option("--dataset", required=True, type=click.Path(exists=True, file_okay=False, path_type=Path))
+@_with_constraints
+@click.option("--n", "count", default=20, show_default=True)
+@click.option("--iterations", default=3000, show_default=True)
+@click.option("--lr", default=0.01, show_default=True)
+@click.option("--schedule", is_flag=True, help="The supplementary's warm-up / ramp / cool-down.")
+@click.option("--seed", default=0, show_default=True)
+@click.option("--out", required=True, type=click.Path(file_okay=False, path_type=Path))
+def train_guide(models: Path, dataset: Path, preset: str | None, constraints_file: Path | None,
+                count: int, iterations: int, lr: float, schedule: bool, seed: int, out: Path) -> None:
+    """Gradient guidance (the paper's method, PyTorch): the reference for the CPU search."""
+    import numpy as np
+
+    from .errors import require
+
+    require("torch", "train")
+    from bige.training.dataset import load_dataset
+    from bige.training.guide import GuideConfig, Models, guide
+
+    from .generate import write_samples
+
+    constraints = _load_constraints(preset, constraints_file)
+    data = load_dataset(dataset)
+    m = Models.load(models, data.arrays["q"][data.select("train")])
+    result = guide(m, constraints, count, GuideConfig(iterations=iterations, lr=lr, schedule=schedule,
+                                                      seed=seed))
+    from .objective import Candidates, Objective
+
+    met = Objective(constraints).met(Candidates(result["q"], result["contacts"], result["activations"]))
+    per_sample = [{"objective": float(result["objective"][i]),
+                   "terms": {k: float(v[i]) for k, v in result["terms"].items()},
+                   "met": {k: bool(v[i]) for k, v in met.items()}, "trace": result["trace"][::10]}
+                  for i in range(count)]
+    duration = float(np.median(data.arrays["duration"][data.select("train")]))
+    scores = write_samples(out, result["q"], result["activations"], duration, constraints, per_sample,
+                           {"guidance": {"iterations": iterations, "lr": lr, "schedule": schedule,
+                                         "seed": seed, "wall_s": round(result["seconds"], 1)}})
+    s = scores["summary"]
+    click.echo(f"{s['n']} guided samples -> {out} ({result['seconds']:.0f} s); "
+               f"activation band met {s['activation_band_met']}/{s['n']}")
+
+
 if __name__ == "__main__":
     main()

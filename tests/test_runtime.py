@@ -1,0 +1,118 @@
+"""The CPU runtime on a tiny bundle: checks on open, search, generate, determinism, no torch."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from bige.runtime.bundle import Bundle, BundleError
+from bige.runtime.cma import CMA, CategoricalSearch
+from bige.runtime.constraints import load_preset
+from bige.runtime.objective import Objective
+from bige.runtime.search import SearchConfig, search
+
+
+@pytest.fixture(scope="session")
+def tiny_bundle(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    pytest.importorskip("torch", reason="building the test bundle needs the train extra")
+    from bundle_fixture import make_tiny_bundle
+
+    return make_tiny_bundle(tmp_path_factory.mktemp("tiny"))
+
+
+def test_cma_solves_a_quadratic() -> None:
+    es = CMA(np.zeros(10), 1.0, seed=1)
+    for _ in range(200):
+        x = es.ask()
+        es.tell(x, ((x - 2.0) ** 2).sum(axis=1))
+    np.testing.assert_allclose(es.mean, 2.0, atol=1e-3)
+
+
+def test_categorical_search_finds_the_codes() -> None:
+    target = np.random.default_rng(0).integers(0, 12, 15)
+    cs = CategoricalSearch(np.ones((15, 12)), population=24, seed=0)
+    for _ in range(150):
+        codes = cs.ask()
+        cs.tell(codes, (codes != target).sum(axis=1))
+    assert (cs.theta.argmax(axis=1) == target).all()
+
+
+def test_bundle_opens_and_runs(tiny_bundle: Path) -> None:
+    b = Bundle.open(tiny_bundle)
+    out = b.evaluate(b.codebook[b.bank_codes[:3]])
+    assert out["q"].shape == (3, 32, 33) and out["activations"].shape == (3, 32, 80)
+    assert out["contacts"].shape == (3, 32, 12, 3)
+    # the pipeline's foot points are the numpy FK's
+    np.testing.assert_allclose(out["contacts"], b.fk(out["q"].astype(np.float64)).contact_points, atol=2e-5)
+    latents = b.encode(out["q"])
+    assert latents.shape == (3, 8, 8)
+    np.testing.assert_allclose(b.decode_codes(b.bank_codes[:3]), out["q"], atol=1e-4)
+
+
+@pytest.mark.parametrize("damage, message", [
+    (lambda p: (p / "decoder.onnx").write_bytes(b"garbage"), "does not match its sha256"),
+    (lambda p: (p / "surrogate.onnx").unlink(), "surrogate.onnx is missing"),
+    (lambda p: _edit(p, format_version=99), "bundle format 99"),
+    (lambda p: _edit(p, codes=7), "codebook.npy has shape"),
+    (lambda p: (p / "manifest.json").unlink(), "not a bige bundle"),
+])
+def test_bad_bundles_are_refused_in_one_line(tiny_bundle: Path, tmp_path: Path, damage, message) -> None:
+    copy = tmp_path / "b"
+    shutil.copytree(tiny_bundle, copy)
+    damage(copy)
+    with pytest.raises(BundleError, match=message) as caught:
+        Bundle.open(copy)
+    assert "\n" not in str(caught.value)
+
+
+def _edit(path: Path, **changes: object) -> None:
+    manifest = json.loads((path / "manifest.json").read_text())
+    manifest.update(changes)
+    (path / "manifest.json").write_text(json.dumps(manifest))
+
+
+def test_search_improves_and_is_deterministic(tiny_bundle: Path) -> None:
+    b = Bundle.open(tiny_bundle)
+    objective = Objective(load_preset("vasmed_025_035"), bank=b.bank)
+    config = SearchConfig(generations=6, population=8, refine_steps=3, refine_dims=4, seed=4)
+    first, timing = search(b, objective, 3, config)
+    again, _ = search(b, objective, 3, config)
+    for a, c in zip(first, again, strict=True):
+        np.testing.assert_array_equal(a.q, c.q)
+        assert a.trace == c.trace
+        assert a.trace[-1] <= a.trace[0] and len(a.trace) == 9
+    assert timing["calls"] == 6 + 2 * 3 + 1
+    categorical, _ = search(b, objective, 2, SearchConfig(method="categorical", generations=4,
+                                                          population=8, refine_steps=1, refine_dims=4))
+    assert len(categorical) == 2
+
+
+def test_generate_command_without_torch(tiny_bundle: Path, tmp_path: Path) -> None:
+    code = ("import sys\nfrom bige.runtime.cli import main\n"
+            "try:\n    main(sys.argv[1:])\nexcept SystemExit as e:\n    assert e.code == 0, e.code\n"
+            "bad = [m for m in ('torch', 'onnx') if m in sys.modules]\nassert not bad, bad\n")
+    args = ["generate", "--bundle", str(tiny_bundle), "--n", "2", "--generations", "3", "--seed", "1",
+            "--preset", "vasmed_035_045"]
+    runs = []
+    for out in ("a", "b"):
+        run = subprocess.run([sys.executable, "-c", code, *args, "--out", str(tmp_path / out)],
+                             capture_output=True, text=True)
+        assert run.returncode == 0, run.stderr[-1500:]
+        runs.append(json.loads((tmp_path / out / "scores.json").read_text()))
+    assert "constraints met" in run.stdout
+    a, b = runs
+    assert [s["objective"] for s in a["samples"]] == [s["objective"] for s in b["samples"]]
+    sample = a["samples"][0]
+    assert set(sample) >= {"file", "objective", "terms", "met", "trace", "table3"}
+    assert set(sample["table3"]) == {"pelvis_tilt_deg", "asymmetry_deg", "omega_deg_s", "com_vel_m_s",
+                                     "com_acc_m_s2", "constraint"}
+    from bige.runtime import read_motion
+
+    motion = read_motion(tmp_path / "a" / "sample_000.mot")
+    assert motion.n_frames == 32
