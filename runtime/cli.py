@@ -423,5 +423,66 @@ def train_guide(models: Path, dataset: Path, preset: str | None, constraints_fil
                f"activation band met {s['activation_band_met']}/{s['n']}")
 
 
+@main.command(epilog="""\b
+Example:
+  bige segment trial.mot --out reference
+  bige generate --preset vasmed_025_035 --out samples
+  bige evaluate samples --reference reference --variant corrected --json""")
+@click.argument("generated", type=click.Path(exists=True, file_okay=False, path_type=Path))
+@click.option("--reference", required=True, type=click.Path(exists=True, file_okay=False, path_type=Path),
+              help="Folder of real reps (.mot) to compare with.")
+@click.option("--variant", type=click.Choice(["paper", "corrected"]), default="corrected", show_default=True)
+@click.option("--bundle", type=click.Path(file_okay=False, path_type=Path), default=None)
+@_with_constraints
+@click.option("--json", "as_json", is_flag=True)
+def evaluate(generated: Path, reference: Path, variant: str, bundle: Path | None, preset: str | None,
+             constraints_file: Path | None, as_json: bool) -> None:
+    """Tables 2 and 3 of the paper for GENERATED motions against REFERENCE reps."""
+    from .bundle import Bundle
+    from .evaluate import load_motion_set
+    from .metrics import evaluate as figures
+
+    constraints = _load_constraints(preset, constraints_file)
+    b = Bundle.open(bundle)
+    gen, _ = load_motion_set(generated, b)
+    ref, _ = load_motion_set(reference, b)
+    table = figures(gen, ref, variant, constraints.activation_band, constraints.muscle)
+    if as_json:
+        click.echo(json.dumps(table, indent=1))
+        return
+    click.echo(f"{len(gen.q)} generated vs {len(ref.q)} reference motions ({variant} variant)")
+    for key, value in table.items():
+        click.echo(f"  {key:16s} {value['mean']:10.4f} +- {value['std']:.4f}")
+
+
+@main.command(epilog="""\b
+Example:
+  bige score squats1.mot --preset deep_symmetric
+  bige score rep.mot --json""")
+@click.argument("motion_file", metavar="MOTION.mot", type=click.Path(dir_okay=False, path_type=Path))
+@click.option("--bundle", type=click.Path(file_okay=False, path_type=Path), default=None)
+@_with_constraints
+@click.option("--json", "as_json", is_flag=True)
+@_with_units
+def score(motion_file: Path, bundle: Path | None, preset: str | None, constraints_file: Path | None,
+          as_json: bool, in_degrees: bool | None) -> None:
+    """How an athlete's squat meets each constraint (per rep when the file holds several)."""
+    from .scoring import score_motion
+
+    constraints = _load_constraints(preset, constraints_file)
+    result = score_motion(motion_file, constraints, bundle, in_degrees)
+    if as_json:
+        click.echo(json.dumps(result, indent=1))
+        return
+    click.echo(f"{motion_file}: {len(result['reps'])} rep(s), constraints {constraints.name}")
+    for rep in result["reps"]:
+        met = ", ".join(f"{k} {'yes' if v else 'NO'}" for k, v in rep["met"].items())
+        click.echo(f"  rep {rep['rep']} ({rep['start']:.2f}-{rep['end']:.2f} s): knee "
+                   f"{rep['knee_depth_deg']:.0f} deg, {constraints.muscle} peak "
+                   f"{rep['peak_activation'][0]:.2f}/{rep['peak_activation'][1]:.2f} (R/L), "
+                   f"asymmetry {rep['table3']['asymmetry_deg']:.1f} deg, "
+                   f"objective {rep['objective']:.2f}; {met}")
+
+
 if __name__ == "__main__":
     main()
