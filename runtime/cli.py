@@ -335,7 +335,8 @@ def generate(bundle: Path | None, preset: str | None, constraints_file: Path | N
                            b.duration, constraints, per_sample,
                            {"search": {"method": method, "generations": generations, "seed": seed,
                                        "threads": threads, **{k: round(v, 3) if isinstance(v, float) else v
-                                                              for k, v in timing.items()}},
+                                                              for k, v in timing.items()
+                                                              if k != "stamps_s"}},
                             "bundle": str(b.path)})
     summary = scores["summary"]
     click.echo(f"{summary['n']} samples -> {out}  ({timing['wall_s']:.1f} s)")

@@ -119,6 +119,7 @@ def search(bundle: Bundle, objective: Objective, n: int, config: SearchConfig = 
     best_codes = np.array(starts, dtype=np.int64)
     best_value = np.full(n, np.inf)
     traces: list[list[float]] = [[] for _ in range(n)]
+    stamps: list[float] = []            # seconds since the start, one per generation / step
     total_steps = config.generations + config.refine_steps
 
     embedding = Embedding(codebook, config.embedding_dims)
@@ -148,11 +149,12 @@ def search(bundle: Bundle, objective: Objective, n: int, config: SearchConfig = 
             if values[i, j] < best_value[i]:
                 best_value[i], best_codes[i] = values[i, j], codes[i, j]
             traces[i].append(float(best_value[i]))
+        stamps.append(time.perf_counter() - started)
         if progress:
             progress(generation + 1, total_steps)
 
     latents, values = _refine(evaluate, codebook[best_codes], best_value, bundle.bank, config,
-                              traces, progress, total_steps)
+                              traces, progress, total_steps, stamps, started)
     final_values, terms, out = evaluate(latents)
     met = objective.met(Candidates(out["q"].astype(np.float64), out["contacts"].astype(np.float64),
                                    out["activations"].astype(np.float64), latents))
@@ -164,13 +166,15 @@ def search(bundle: Bundle, objective: Objective, n: int, config: SearchConfig = 
     ]
     wall = time.perf_counter() - started
     timing = {"wall_s": wall, "onnxruntime_s": evaluate.seconds, "calls": evaluate.calls,
-              "candidates": evaluate.candidates, "outside_onnxruntime_share": 1 - evaluate.seconds / wall}
+              "candidates": evaluate.candidates, "outside_onnxruntime_share": 1 - evaluate.seconds / wall,
+              "stamps_s": stamps}
     return samples, timing
 
 
 def _refine(evaluate: Evaluator, latents: np.ndarray, values: np.ndarray, bank: np.ndarray,
             config: SearchConfig, traces: list[list[float]],
-            progress: Callable[[int, int], None] | None, total_steps: int) -> tuple[np.ndarray, np.ndarray]:
+            progress: Callable[[int, int], None] | None, total_steps: int, stamps: list[float],
+            started: float) -> tuple[np.ndarray, np.ndarray]:
     """Finite-difference descent in the training latents' principal subspace, all samples and all
     probes batched in one call per half-step."""
     n, shape = len(latents), latents.shape[1:]
@@ -198,6 +202,7 @@ def _refine(evaluate: Evaluator, latents: np.ndarray, values: np.ndarray, bank: 
             else:
                 sigma[i] *= 0.5
             traces[i].append(float(values[i]))
+        stamps.append(time.perf_counter() - started)
         if progress:
             progress(config.generations + step + 1, total_steps)
     return z.reshape(n, *shape).astype(np.float32), values

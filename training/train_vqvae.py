@@ -198,3 +198,41 @@ def main(argv: list[str] | None = None) -> None:
 
 if __name__ == "__main__":
     main()
+
+
+def evaluate_vqvae(checkpoint: Path, dataset_dir: Path) -> dict:
+    """On the held-out subject(s): reconstruction RMSE per coordinate (degrees; cm for the pelvis
+    translation), FK joint-centre error (mm, generic skeleton), and the codebook's usage over the
+    training reps (perplexity, share of dead codes)."""
+    from bige.runtime.kinematics import forward_kinematics
+    from bige.runtime.skeleton import default_skeleton
+
+    model, norm, ckpt = load_vqvae(checkpoint)
+    data = load_dataset(dataset_dir)
+    test = data.select("test", mirrored=False)
+    train_index = data.select("train")
+    with torch.no_grad():
+        def reconstruct(q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            recon, index, _ = model(torch.tensor(norm.apply(q)))
+            return norm.invert(recon.numpy()), index.numpy()
+
+        q_test = data.arrays["q"][test]
+        r_test, _ = reconstruct(q_test)
+        _, train_codes = reconstruct(data.arrays["q"][train_index])
+    error = r_test - q_test
+    scale = np.where(IS_ROTATION, np.degrees(1.0), 100.0)
+    rmse = np.sqrt((error**2).mean(axis=(0, 1))) * scale
+    skeleton = default_skeleton()
+    joints_a = forward_kinematics(skeleton, q_test).joint_centers
+    joints_b = forward_kinematics(skeleton, r_test).joint_centers
+    mpjpe = np.linalg.norm(joints_a - joints_b, axis=-1).mean() * 1000
+    ppl, dead = perplexity(train_codes, model.config.codes)
+    return {
+        "held_out_reps": int(len(test)), "step": int(ckpt["step"]),
+        "rmse_per_coordinate": {c: round(float(v), 3) for c, v in zip(COORDINATES, rmse, strict=True)},
+        "rmse_units": "degrees; cm for pelvis_tx/ty/tz",
+        "rmse_mean_rotations_deg": round(float(rmse[IS_ROTATION].mean()), 3),
+        "rmse_mean_translations_cm": round(float(rmse[~IS_ROTATION].mean()), 3),
+        "joint_position_error_mm": round(float(mpjpe), 2),
+        "perplexity": round(ppl, 2), "dead_code_share": round(dead, 3), "codes": model.config.codes,
+    }
