@@ -116,3 +116,42 @@ def test_generate_command_without_torch(tiny_bundle: Path, tmp_path: Path) -> No
 
     motion = read_motion(tmp_path / "a" / "sample_000.mot")
     assert motion.n_frames == 32
+
+
+def test_score_evaluate_presets_info(tiny_bundle: Path, tmp_path: Path) -> None:
+    from click.testing import CliRunner
+    from conftest import data_path
+
+    from bige.runtime.cli import main
+
+    runner = CliRunner()
+    trial = data_path("trials/addbiomechanics_expert1/squats1.mot")
+    result = runner.invoke(main, ["score", str(trial), "--bundle", str(tiny_bundle), "--json",
+                                  "--preset", "deep_symmetric"])
+    assert result.exit_code == 0, result.output
+    scored = json.loads(result.output)
+    assert len(scored["reps"]) == 5
+    assert set(scored["reps"][0]["met"]) == {"activation_band", "tilt_band", "depth", "asymmetry"}
+    assert scored["reps"][0]["knee_depth_deg"] > 90
+
+    runner.invoke(main, ["segment", str(trial), "--out", str(tmp_path / "ref")])
+    runner.invoke(main, ["generate", "--bundle", str(tiny_bundle), "--n", "3", "--generations", "2",
+                         "--out", str(tmp_path / "gen")])
+    result = runner.invoke(main, ["evaluate", str(tmp_path / "gen"), "--reference", str(tmp_path / "ref"),
+                                  "--bundle", str(tiny_bundle), "--json", "--variant", "paper"])
+    assert result.exit_code == 0, result.output
+    table = json.loads(result.output)
+    assert list(table) == ["fidelity", "diversity", "penetration_cm", "floating_cm", "sliding_m_s",
+                           "pelvis_tilt_deg", "asymmetry_deg", "omega_deg_s", "com_vel_m_s",
+                           "com_acc_m_s2", "constraint"]
+    assert all(set(v) == {"mean", "std"} for v in table.values())
+
+    result = runner.invoke(main, ["presets"])
+    assert result.exit_code == 0 and "vasmed_035_045" in result.output
+    result = runner.invoke(main, ["info", str(tiny_bundle)])
+    assert result.exit_code == 0 and "pipeline.onnx" in result.output
+    result = runner.invoke(main, ["generate", "--bundle", str(tmp_path), "--out", str(tmp_path / "x")])
+    assert result.exit_code == 2 and "not a bige bundle" in result.output
+    result = runner.invoke(main, ["generate", "--bundle", str(tiny_bundle), "--preset", "nope",
+                                  "--out", str(tmp_path / "x")])
+    assert result.exit_code == 2 and "unknown preset" in result.output

@@ -53,7 +53,8 @@ class Models:
     def load(folder: Path, dataset_q: np.ndarray, skeleton: Skeleton | None = None) -> Models:
         vqvae, norm, _ = load_vqvae(folder / "vqvae.pt")
         surrogate, _ = load_surrogate(folder / "surrogate.pt")
-        fk = ForwardKinematics.from_skeleton(skeleton or default_skeleton())
+        # the objective needs only the foot points: FK of the pelvis-to-toes chain
+        fk = ForwardKinematics.from_skeleton((skeleton or default_skeleton()).foot_chain())
         for module in (vqvae, surrogate, fk):
             module.eval()
             for p in module.parameters():

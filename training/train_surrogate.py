@@ -2,7 +2,8 @@
 
 Inputs are normalised with the VQ-VAE's normalisation (the surrogate sees what the decoder
 produces). L1 loss, Adam 2e-4 with weight decay 1e-5, gradient clipping at 1, learning rate halved
-when the validation loss has not improved for 10 epochs (the paper's settings).
+when the training loss has not improved for 10 epochs (the paper's settings, on the training loss:
+the held-out subject is only looked at for the report).
 """
 
 from __future__ import annotations
@@ -67,10 +68,10 @@ def train_surrogate(dataset_dir: Path, vqvae_checkpoint: Path, out: Path,
     optimiser = torch.optim.Adam(model.parameters(), lr=config.lr, weight_decay=config.weight_decay)
     scheduler = torch.optim.lr_scheduler.ReduceLROnPlateau(optimiser, factor=0.5, patience=10)
     started = time.perf_counter()
-    validation = train_index if len(test_index) == 0 else test_index
     for epoch in range(config.epochs):
         model.train()
         order = rng.permutation(train_index)
+        losses = []
         for start in range(0, len(order), config.batch):
             pick = order[start : start + config.batch]
             loss = F.l1_loss(model(x[pick]), y[pick])
@@ -78,12 +79,10 @@ def train_surrogate(dataset_dir: Path, vqvae_checkpoint: Path, out: Path,
             loss.backward()
             torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
             optimiser.step()
-        model.eval()
-        with torch.no_grad():
-            val = F.l1_loss(model(x[validation]), y[validation]).item()
-        scheduler.step(val)
+            losses.append(loss.item())
+        scheduler.step(float(np.mean(losses)))
         if epoch % 50 == 0 or epoch == config.epochs - 1:
-            log.info("epoch %d train L1 %.4f validation L1 %.4f (%.0f s)", epoch, loss.item(), val,
+            log.info("epoch %d train L1 %.4f (%.0f s)", epoch, np.mean(losses),
                      time.perf_counter() - started)
 
     report = evaluate_surrogate(model, norm, data.arrays, test_index)
@@ -110,6 +109,8 @@ def evaluate_surrogate(model: Surrogate, norm: Normalisation, arrays: dict, inde
         "table1": {m: {"r2": round(float(r2[MUSCLES.index(m)]), 3),
                        "rmse": round(float(rmse[MUSCLES.index(m)]), 3)} for m in TABLE1_MUSCLES},
         "mean_r2_all80": round(float(np.mean(r2)), 3),
+        # muscles the held-out reps barely use (target variance ~0) make R^2 meaningless there
+        "median_r2_all80": round(float(np.median(r2)), 3),
         "mean_rmse_all80": round(float(np.mean(rmse)), 3),
     }
 

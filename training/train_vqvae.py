@@ -34,6 +34,9 @@ class TrainConfig:
     warmup: int = 500
     velocity_weight: float = 0.5        # smoothness: reconstruct frame-to-frame differences too
     noise: float = 0.02                  # augmentation: Gaussian noise in normalised units
+    offset: float = 0.3                  # augmentation: a constant offset per rep and coordinate
+    # (normalised units). With two training subjects the held-out subject's error was mostly a
+    # per-rep bias (11 of 15 degrees RMS): its postures sat off the training reps' manifold.
     seed: int = 0
     log_every: int = 200
     checkpoint_every: int = 2_000
@@ -151,6 +154,7 @@ def train(dataset_dir: Path, out: Path, config: TrainConfig, resume: bool = Fals
             group["lr"] = learning_rate(step, config)
         batch = x_train[rng.integers(0, len(x_train), config.batch)]
         batch = batch + config.noise * torch.randn_like(batch)
+        batch = batch + config.offset * torch.randn(batch.shape[0], 1, batch.shape[2])
         terms = loss_terms(net, batch, config)
         optimiser.zero_grad(set_to_none=True)
         terms["loss"].backward()
@@ -186,11 +190,13 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--log-every", type=int, default=TrainConfig.log_every)
     parser.add_argument("--checkpoint-every", type=int, default=TrainConfig.checkpoint_every)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--offset", type=float, default=TrainConfig.offset)
     parser.add_argument("--resume", action="store_true")
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s")
     config = TrainConfig(
         iterations=args.iterations, batch=args.batch, seed=args.seed, log_every=args.log_every,
+        offset=args.offset,
         checkpoint_every=args.checkpoint_every,
         model=VQVAEConfig(width=args.width, codes=args.codes, code_dim=args.code_dim))
     train(args.dataset, args.out, config, resume=args.resume)
