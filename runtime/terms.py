@@ -155,9 +155,11 @@ def depth(q: Array, minimum_deg: float) -> Array:
 
 def proximity(latents: Array, bank: Array) -> Array:
     """beta L_proximity: mean squared distance of each sample's latents (B, L, D) to the nearest
-    of the bank's (N, L, D)."""
+    of the bank's (N, L, D). Expanded as |z|^2 + |b|^2 - 2 z.b so it is one matrix product."""
+    z = latents.reshape(latents.shape[0], -1)
+    b = bank.reshape(bank.shape[0], -1)
+    size = z.shape[1]
+    distance = ((z**2).sum(-1)[:, None] + (b**2).sum(-1)[None, :] - 2 * (z @ b.T)) / size
     if _ops.is_numpy(latents):
-        diff = latents[:, None] - bank[None]                          # (B, N, L, D)
-        return (diff**2).mean(axis=(2, 3)).min(axis=1)
-    diff = latents[:, None] - bank[None]
-    return (diff**2).mean(dim=(2, 3)).amin(dim=1)
+        return np.maximum(distance.min(axis=1), 0.0)
+    return distance.amin(dim=1).clamp(min=0.0)
