@@ -155,3 +155,17 @@ def test_score_evaluate_presets_info(tiny_bundle: Path, tmp_path: Path) -> None:
     result = runner.invoke(main, ["generate", "--bundle", str(tiny_bundle), "--preset", "nope",
                                   "--out", str(tmp_path / "x")])
     assert result.exit_code == 2 and "unknown preset" in result.output
+
+
+def test_embedded_default_bundle() -> None:
+    """The bundle shipped inside the package (scripts/build_default_bundle.sh made it)."""
+    from bige.runtime.bundle import default_bundle_path
+
+    b = Bundle.open()
+    assert b.frames == 100 and b.tokens == 25
+    assert b.manifest["training_data"]["holdout"] == ["nimble_subject4"]
+    assert b.manifest["training_data"]["activation_source"]["muscle_physiology"] is False
+    size = sum(p.stat().st_size for p in default_bundle_path().iterdir())
+    assert size <= 20e6
+    out = b.evaluate(b.codebook[b.bank_codes[:2]])
+    assert np.isfinite(out["activations"]).all() and (out["activations"] <= 1).all()
