@@ -169,3 +169,35 @@ def test_embedded_default_bundle() -> None:
     assert size <= 20e6
     out = b.evaluate(b.codebook[b.bank_codes[:2]])
     assert np.isfinite(out["activations"]).all() and (out["activations"] <= 1).all()
+
+
+def test_export_parity_on_held_out_reps(tiny_bundle: Path) -> None:
+    """ONNX against torch on the held-out subject's reps: decoder/encoder within 1e-4
+    (normalised units), activations within 1e-4, foot points within 1e-5 m."""
+    import torch
+
+    from bige.training.dataset import load_dataset
+    from bige.training.train_surrogate import load_surrogate
+    from bige.training.train_vqvae import load_vqvae
+
+    root = tiny_bundle.parent
+    vqvae, norm, _ = load_vqvae(root / "models" / "vqvae.pt")
+    surrogate, _ = load_surrogate(root / "models" / "surrogate.pt")
+    data = load_dataset(root / "dataset")
+    q = data.arrays["q"][data.select("test")]
+    x = norm.apply(q)
+    b = Bundle.open(tiny_bundle)
+    with torch.no_grad():
+        latents = vqvae.encode(torch.tensor(x)).numpy()
+        decoded = vqvae.decode_latents(torch.tensor(latents)).numpy()
+        codes = vqvae.quantise(torch.tensor(latents)).numpy()
+        from_codes = vqvae.decode_indices(torch.tensor(codes)).numpy()
+        activations = surrogate(torch.tensor(x)).numpy()
+    assert np.abs(b.encode(q) - latents).max() <= 1e-4
+    assert np.abs(b.decode_latents(latents)[0] - decoded).max() <= 1e-4
+    assert np.abs(b.normalise(b.decode_codes(codes)) - from_codes).max() <= 1e-4
+    assert np.abs(b.activations(x) - activations).max() <= 1e-4
+    np.testing.assert_array_equal(b.nearest_codes(latents), codes)
+    out = b.evaluate(latents)
+    feet = b.fk(out["q"].astype(np.float64)).contact_points
+    assert np.abs(out["contacts"] - feet).max() <= 1e-5

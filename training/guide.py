@@ -109,7 +109,7 @@ def guide(models: Models, constraints: Constraints, n: int, config: GuideConfig)
         optimiser.zero_grad(set_to_none=True)
         loss.backward()
         optimiser.step()
-        trace.append(float(loss) / n)
+        trace.append(loss.item() / n)
     with torch.no_grad():
         final = models.candidates(latents)
         values = objective.terms(final)
