@@ -36,7 +36,7 @@ KEY_MUSCLES = ("vasmed", "vaslat", "vasint", "soleus", "gasmed", "gaslat", "glma
                "glmax3", "glmed1", "glmed2", "glmed3")
 
 
-def moco_check(job: RepJob) -> dict:
+def moco_check(job: RepJob, mesh_interval: float = 0.02) -> dict:
     """Static optimisation (physiology on/off) vs MocoInverse on one rep."""
     import opensim
 
@@ -48,8 +48,9 @@ def moco_check(job: RepJob) -> dict:
     trial = lowpass_motion(read_motion(job.source))
     motion = trial.between(job.start - PAD_S, job.end + PAD_S).with_(extras={})
     forces, source = _forces_for(job, trial, motion)
-    stamps, moco, moco_s = moco_inverse(motion, Path(job.model), forces)
-    out = {"rep": job.key, "grf": source, "moco_seconds": round(moco_s, 1)}
+    stamps, moco, moco_s = moco_inverse(motion, Path(job.model), forces, mesh_interval)
+    out = {"rep": job.key, "grf": source, "moco_seconds": round(moco_s, 1),
+           "mesh_interval_s": mesh_interval}
     inside = (stamps >= job.start) & (stamps <= job.end)
     for physiology in (True, False):
         so = static_optimization(motion, Path(job.model), forces, use_muscle_physiology=physiology)
@@ -130,18 +131,26 @@ def main() -> None:
     parser.add_argument("--dataset", type=Path, default=Path("cache/dataset"))
     parser.add_argument("--generic-model", type=Path,
                         default=Path("../shared/data/models/LaiUhlrich2022.osim"))
+    parser.add_argument("--parts", default="moco,grf,residuals",
+                        help="which parts to run (results of earlier runs are kept)")
+    parser.add_argument("--mesh-interval", type=float, default=0.02, help="MocoInverse mesh (s)")
     args = parser.parse_args()
-    first = [j for j in plan_all(args.dataset, args.generic_model)
-             if j.key.startswith("opencap-processing_squat")][0]
-    report = {
-        "moco": moco_check(first),
-        "grf": grf_check(args.dataset, args.generic_model, Path("cache/validation_estimated_grf")),
-        "residuals": residual_table(args.dataset),
-    }
+    parts = set(args.parts.split(","))
     RESULTS.mkdir(exist_ok=True)
-    (RESULTS / "activation_validation.json").write_text(json.dumps(report, indent=1) + "\n")
-    (RESULTS / "activation_validation.md").write_text(markdown(report))
-    print(markdown(report))
+    target = RESULTS / "activation_validation.json"
+    report = json.loads(target.read_text()) if target.exists() else {}
+    if "moco" in parts:
+        first = [j for j in plan_all(args.dataset, args.generic_model)
+                 if j.key.startswith("opencap-processing_squat")][0]
+        report["moco"] = moco_check(first, args.mesh_interval)
+    if "grf" in parts:
+        report["grf"] = grf_check(args.dataset, args.generic_model, Path("cache/validation_estimated_grf"))
+    if "residuals" in parts:
+        report["residuals"] = residual_table(args.dataset)
+    target.write_text(json.dumps(report, indent=1) + "\n")
+    if {"moco", "grf", "residuals"} <= set(report):
+        (RESULTS / "activation_validation.md").write_text(markdown(report))
+        print(markdown(report))
 
 
 def plan_all(dataset: Path, generic: Path) -> list[RepJob]:
