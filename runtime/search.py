@@ -63,13 +63,21 @@ class Sample:
 class Evaluator:
     """latents (M, L, D) -> objective values (M,) and everything behind them, in one call."""
 
+    # Candidates per onnxruntime call at most: a generation of 20 samples x 24 is split into a few
+    # calls (each sample's population stays in one), which keeps peak memory near 300 MB instead of
+    # the 1 GB one 480-candidate call took, at no cost in throughput (REFERENCE §5: larger
+    # batches did not raise it).
+    chunk = 96
+
     def __init__(self, bundle: Bundle, objective: Objective, fk_params: np.ndarray | None = None) -> None:
         self.bundle, self.objective, self.fk_params = bundle, objective, fk_params
         self.calls, self.candidates, self.seconds = 0, 0, 0.0
 
     def __call__(self, latents: np.ndarray) -> tuple[np.ndarray, dict[str, np.ndarray], dict]:
         started = time.perf_counter()
-        out = self.bundle.evaluate(latents, self.fk_params)
+        parts = [self.bundle.evaluate(latents[i : i + self.chunk], self.fk_params)
+                 for i in range(0, len(latents), self.chunk)]
+        out = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
         self.seconds += time.perf_counter() - started
         self.calls += 1
         self.candidates += len(latents)
