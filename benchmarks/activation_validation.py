@@ -99,15 +99,20 @@ def residual_table(dataset: Path) -> dict:
 
 def markdown(report: dict) -> str:
     lines = ["# Activation validation", ""]
-    m = report["moco"]
-    lines += [f"## Static optimisation vs MocoInverse ({m['rep']}, GRF {m['grf']})", "",
-              f"MocoInverse {m['moco_seconds']} s; static optimisation {m['so_seconds_on']} s "
-              f"(physiology on), {m['so_seconds_off']} s (off).", "",
-              "| muscle | setting | max abs diff | peak SO | peak Moco | r |", "|---|---|---|---|---|---|"]
-    for setting in ("physiology_on", "physiology_off"):
-        for muscle, v in m[setting].items():
-            lines.append(f"| {muscle} | {setting} | {v['max_abs_diff']} | {v['peak_so']} | "
-                         f"{v['peak_moco']} | {v['r']} |")
+    m = report.get("moco")
+    if m is None:
+        lines += ["## Static optimisation vs MocoInverse", "",
+                  "Not measured yet (run with --parts moco).", ""]
+    else:
+        lines += [f"## Static optimisation vs MocoInverse ({m['rep']}, GRF {m['grf']})", "",
+                  f"MocoInverse {m['moco_seconds']} s; static optimisation {m['so_seconds_on']} s "
+                  f"(physiology on), {m['so_seconds_off']} s (off).", "",
+                  "| muscle | setting | max abs diff | peak SO | peak Moco | r |",
+                  "|---|---|---|---|---|---|"]
+        for setting in ("physiology_on", "physiology_off"):
+            for muscle, v in m[setting].items():
+                lines.append(f"| {muscle} | {setting} | {v['max_abs_diff']} | {v['peak_so']} | "
+                             f"{v['peak_moco']} | {v['r']} |")
     g = report["grf"]
     lines += ["", f"## Measured vs estimated GRF (nimble_subject4, {g['reps']} reps, physiology off)", "",
               "| muscle | mean abs diff | peak diff (est - meas) | r |", "|---|---|---|---|"]
@@ -148,7 +153,7 @@ def main() -> None:
     if "residuals" in parts:
         report["residuals"] = residual_table(args.dataset)
     target.write_text(json.dumps(report, indent=1) + "\n")
-    if {"moco", "grf", "residuals"} <= set(report):
+    if {"grf", "residuals"} <= set(report):
         (RESULTS / "activation_validation.md").write_text(markdown(report))
         print(markdown(report))
 
