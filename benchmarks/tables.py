@@ -20,7 +20,6 @@ import numpy as np
 import torch
 
 from bige.runtime.constraints import load_preset
-from bige.runtime.kinematics import forward_kinematics
 from bige.runtime.metrics import KEYS, MotionSet, evaluate
 from bige.runtime.skeleton import default_skeleton
 from bige.training.dataset import load_dataset
@@ -32,11 +31,7 @@ TABLE3 = ("pelvis_tilt_deg", "asymmetry_deg", "omega_deg_s", "com_vel_m_s", "com
 
 
 def motion_set(q: np.ndarray, duration: np.ndarray, activations: np.ndarray) -> MotionSet:
-    skeleton = default_skeleton()
-    pose = forward_kinematics(skeleton, q.astype(np.float64))
-    radius = np.array([c.radius for c in skeleton.contacts])
-    return MotionSet(q.astype(np.float64), duration, activations.astype(np.float64),
-                     pose.body_positions, pose.contact_points, radius)
+    return MotionSet.from_kinematics(q, duration, activations, default_skeleton())
 
 
 def predict(models: Models, q: np.ndarray) -> np.ndarray:

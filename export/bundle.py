@@ -18,7 +18,6 @@ path is disabled during export; nearest-code search stays in numpy (cdist does n
 
 from __future__ import annotations
 
-import hashlib
 import json
 import platform
 from pathlib import Path
@@ -27,6 +26,7 @@ import numpy as np
 import torch
 
 from bige.export.fk import OPSET, export_fk
+from bige.runtime.bundle import sha256
 from bige.runtime.coordinates import COORDINATES, MUSCLES
 from bige.runtime.errors import BigeError
 from bige.runtime.fk_params import pack
@@ -82,14 +82,6 @@ def _export(module: torch.nn.Module, example: torch.Tensor, path: Path, inp: str
                       input_names=[inp], output_names=[out],
                       dynamic_axes={inp: axes_in, out: axes_out})
     tmp.replace(path)
-
-
-def sha256(path: Path) -> str:
-    digest = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
 
 
 def export_bundle(checkpoints: Path, dataset_dir: Path, out: Path,

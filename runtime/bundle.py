@@ -37,7 +37,7 @@ def default_bundle_path() -> Path:
     return Path(str(files("bige.runtime").joinpath("default_bundle")))
 
 
-def _sha256(path: Path) -> str:
+def sha256(path: Path) -> str:
     digest = hashlib.sha256()
     with open(path, "rb") as f:
         for block in iter(lambda: f.read(1 << 20), b""):
@@ -80,7 +80,7 @@ class Bundle:
                 raise BundleError(f"{self.path}: manifest lists no {name}")
             if not (self.path / name).is_file():
                 raise BundleError(f"{self.path}: {name} is missing")
-            if verify and _sha256(self.path / name) != files[name]:
+            if verify and sha256(self.path / name) != files[name]:
                 raise BundleError(f"{self.path}: {name} does not match its sha256 in the manifest "
                                   "(modified or corrupted)")
         if m.get("coordinates") != list(COORDINATES):

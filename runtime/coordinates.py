@@ -86,6 +86,18 @@ MUSCLE_MIRROR_PERMUTATION: np.ndarray = np.array(
 )
 
 
+_HORIZONTAL = [INDEX["pelvis_tx"], INDEX["pelvis_tz"]]
+
+
+def to_origin(q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """A copy of one motion's q (T, 33) moved so pelvis_tx and pelvis_tz start at zero (a rigid
+    horizontal translation: the lab position removed), and the (tx, tz) that was removed."""
+    offset = q[0, _HORIZONTAL].copy()
+    moved = q.copy()
+    moved[:, _HORIZONTAL] -= offset
+    return moved, offset
+
+
 def mirror_coordinates(q: np.ndarray) -> np.ndarray:
     """Reflect kinematics (..., 33) across the sagittal plane. Mirroring twice is the identity."""
     return q[..., MIRROR_PERMUTATION] * MIRROR_SIGN

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from .bundle import Bundle
-from .coordinates import INDEX
+from .coordinates import to_origin
 from .errors import BigeError
 from .metrics import MotionSet
 from .motion_io import read_activations, read_motion
@@ -26,8 +26,7 @@ def load_motion_set(folder: Path, bundle: Bundle) -> tuple[MotionSet, list[str]]
         motion = read_motion(path)
         if motion.n_frames != bundle.frames or not motion.is_regular:
             motion = motion.resample_frames(bundle.frames)
-        q = motion.q.copy()
-        q[:, [INDEX["pelvis_tx"], INDEX["pelvis_tz"]]] -= q[0, [INDEX["pelvis_tx"], INDEX["pelvis_tz"]]]
+        q = to_origin(motion.q)[0]
         side = path.with_name(f"{path.stem}_activations.sto")
         activations = None
         if side.is_file():
@@ -39,8 +38,5 @@ def load_motion_set(folder: Path, bundle: Bundle) -> tuple[MotionSet, list[str]]
         qs.append(q)
         durations.append(motion.duration)
         acts.append(activations)
-    q = np.stack(qs)
-    pose = bundle.fk(q)
-    radius = np.array([c.radius for c in bundle.skeleton.contacts])
-    return MotionSet(q, np.array(durations), np.stack(acts).astype(np.float64), pose.body_positions,
-                     pose.contact_points, radius), [p.name for p in files]
+    return (MotionSet.from_kinematics(np.stack(qs), np.array(durations), np.stack(acts),
+                                      bundle.skeleton), [p.name for p in files])

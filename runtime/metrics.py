@@ -24,6 +24,7 @@ import numpy as np
 
 from . import terms as T
 from .coordinates import INDEX, IS_ROTATION
+from .skeleton import Skeleton
 
 KEYS = ("fidelity", "diversity", "penetration_cm", "floating_cm", "sliding_m_s", "pelvis_tilt_deg",
         "asymmetry_deg", "omega_deg_s", "com_vel_m_s", "com_acc_m_s2", "constraint")
@@ -45,6 +46,19 @@ class MotionSet:
     body_origins: np.ndarray
     foot_points: np.ndarray
     foot_radius: np.ndarray
+
+    @staticmethod
+    def from_kinematics(q: np.ndarray, duration: np.ndarray, activations: np.ndarray,
+                        skeleton: Skeleton) -> MotionSet:
+        """The set for q (N, T, 33), with body origins and foot points from numpy FK."""
+        from .kinematics import forward_kinematics
+
+        q = np.asarray(q, dtype=np.float64)
+        pose = forward_kinematics(skeleton, q)
+        radius = np.array([c.radius for c in skeleton.contacts])
+        return MotionSet(q, np.asarray(duration, dtype=np.float64),
+                         np.asarray(activations, dtype=np.float64), pose.body_positions,
+                         pose.contact_points, radius)
 
     @property
     def fps(self) -> np.ndarray:

@@ -10,7 +10,7 @@ import numpy as np
 from . import terms as T
 from .bundle import Bundle
 from .constraints import Constraints
-from .coordinates import INDEX
+from .coordinates import to_origin
 from .generate import table3_per_sample
 from .motion_io import read_motion
 from .objective import Candidates, Objective
@@ -26,9 +26,7 @@ def score_motion(path: Path, constraints: Constraints, bundle: Path | None = Non
     qs, durations = [], []
     for start, end in spans:
         part = motion.between(start, end).resample_frames(b.frames)
-        q = part.q.copy()
-        q[:, [INDEX["pelvis_tx"], INDEX["pelvis_tz"]]] -= q[0, [INDEX["pelvis_tx"], INDEX["pelvis_tz"]]]
-        qs.append(q)
+        qs.append(to_origin(part.q)[0])
         durations.append(end - start)
     q = np.stack(qs)
     x = b.normalise(q)

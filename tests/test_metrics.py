@@ -6,17 +6,13 @@ import numpy as np
 import pytest
 from conftest import data_path
 
-from bige.runtime.kinematics import forward_kinematics
 from bige.runtime.metrics import KEYS, MotionSet, evaluate
 from bige.runtime.skeleton import default_skeleton
 from bige.training.dataset import DatasetConfig, build_dataset, load_dataset
 
 
 def motion_set(q: np.ndarray, duration: np.ndarray, activations: np.ndarray) -> MotionSet:
-    skeleton = default_skeleton()
-    pose = forward_kinematics(skeleton, q)
-    radius = np.array([c.radius for c in skeleton.contacts])
-    return MotionSet(q, duration, activations, pose.body_positions, pose.contact_points, radius)
+    return MotionSet.from_kinematics(q, duration, activations, default_skeleton())
 
 
 @pytest.fixture(scope="module")

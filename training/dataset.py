@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bige.runtime.coordinates import COORDINATES, INDEX, MUSCLES, mirror_coordinates, mirror_muscles
+from bige.runtime.coordinates import COORDINATES, MUSCLES, mirror_coordinates, mirror_muscles, to_origin
 from bige.runtime.errors import BigeError
 from bige.runtime.motion import Motion
 from bige.runtime.motion_io import atomic_write_text, motion_from_table, read_motion, read_table
@@ -140,9 +140,7 @@ def build_dataset(sources: list[Path], out: Path, config: DatasetConfig = Datase
             for number, rep in enumerate(reps, start=1):
                 cut = motion.between(rep.start, rep.end)
                 fixed = cut.resample_frames(config.n_frames)
-                offset = fixed.q[0, [INDEX["pelvis_tx"], INDEX["pelvis_tz"]]].copy()
-                q_fixed = fixed.q.copy()
-                q_fixed[:, [INDEX["pelvis_tx"], INDEX["pelvis_tz"]]] -= offset
+                q_fixed, offset = to_origin(fixed.q)
                 fixed = fixed.with_(q=q_fixed)
                 activation = _activations_for(session, trial, fixed)
                 variants = [(False, fixed.q, activation)]
