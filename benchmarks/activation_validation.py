@@ -36,7 +36,7 @@ KEY_MUSCLES = ("vasmed", "vaslat", "vasint", "soleus", "gasmed", "gaslat", "glma
                "glmax3", "glmed1", "glmed2", "glmed3")
 
 
-def moco_check(job: RepJob, mesh_interval: float = 0.02) -> dict:
+def moco_check(job: RepJob, mesh_interval: float = 0.02, tolerance: float = 1e-2) -> dict:
     """Static optimisation (physiology on/off) vs MocoInverse on one rep."""
     import opensim
 
@@ -48,9 +48,9 @@ def moco_check(job: RepJob, mesh_interval: float = 0.02) -> dict:
     trial = lowpass_motion(read_motion(job.source))
     motion = trial.between(job.start - PAD_S, job.end + PAD_S).with_(extras={})
     forces, source = _forces_for(job, trial, motion)
-    stamps, moco, moco_s = moco_inverse(motion, Path(job.model), forces, mesh_interval)
+    stamps, moco, moco_s = moco_inverse(motion, Path(job.model), forces, mesh_interval, tolerance)
     out = {"rep": job.key, "grf": source, "moco_seconds": round(moco_s, 1),
-           "mesh_interval_s": mesh_interval}
+           "mesh_interval_s": mesh_interval, "convergence_tolerance": tolerance}
     inside = (stamps >= job.start) & (stamps <= job.end)
     for physiology in (True, False):
         so = static_optimization(motion, Path(job.model), forces, use_muscle_physiology=physiology)
@@ -139,6 +139,7 @@ def main() -> None:
     parser.add_argument("--parts", default="moco,grf,residuals",
                         help="which parts to run (results of earlier runs are kept)")
     parser.add_argument("--mesh-interval", type=float, default=0.02, help="MocoInverse mesh (s)")
+    parser.add_argument("--moco-tolerance", type=float, default=1e-2, help="Ipopt convergence tolerance")
     args = parser.parse_args()
     parts = set(args.parts.split(","))
     RESULTS.mkdir(exist_ok=True)
@@ -147,7 +148,7 @@ def main() -> None:
     if "moco" in parts:
         first = [j for j in plan_all(args.dataset, args.generic_model)
                  if j.key.startswith("opencap-processing_squat")][0]
-        report["moco"] = moco_check(first, args.mesh_interval)
+        report["moco"] = moco_check(first, args.mesh_interval, args.moco_tolerance)
     if "grf" in parts:
         report["grf"] = grf_check(args.dataset, args.generic_model, Path("cache/validation_estimated_grf"))
     if "residuals" in parts:

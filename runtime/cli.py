@@ -485,5 +485,168 @@ def score(motion_file: Path, bundle: Path | None, preset: str | None, constraint
                    f"objective {rep['objective']:.2f}; {met}")
 
 
+# ---------------------------------------------------------------- videos and coaching
+
+_video_options = [
+    click.option("--video", type=click.Path(dir_okay=False, path_type=Path), default=None,
+                 help="The athlete's own video, to draw the skeletons on (needs --camera)."),
+    click.option("--camera", type=click.Path(dir_okay=False, path_type=Path), default=None,
+                 help="Its calibration: OpenCap's cameraIntrinsicsExtrinsics.pickle, or JSON."),
+    click.option("--placement", default="backWall", show_default=True,
+                 type=click.Choice(["backWall", "backWall_upsideDown", "ground", "none"]),
+                 help="Where OpenCap's checkerboard stood (fixes the world-frame rotation)."),
+    click.option("--video-offset", default=0.0, show_default=True,
+                 help="Seconds to add to the motion's time to find the video frame."),
+    click.option("--model", type=click.Path(dir_okay=False, path_type=Path), default=None,
+                 help="The subject's scaled OpenSim model for FK [default: the bundle's skeleton]."),
+]
+
+
+def _with_video(f):  # type: ignore[no-untyped-def]
+    for option in reversed(_video_options):
+        f = option(f)
+    return f
+
+
+def _open_video(video: Path | None, camera: Path | None, placement: str, offset: float):  # type: ignore[no-untyped-def]
+    from .camera import load_camera
+    from .video import VideoSource
+
+    if (video is None) != (camera is None):
+        raise BigeError("--video and --camera go together")
+    if video is None:
+        return None, None
+    return VideoSource(video, offset), load_camera(camera, placement)
+
+
+class _Progress:
+    """A click progress bar opened on the first report, when the total is known."""
+
+    def __init__(self, label: str) -> None:
+        self.label, self.bar, self.done = label, None, 0
+
+    def __call__(self, done: int, total: int) -> None:
+        if self.bar is None:
+            self.bar = click.progressbar(length=total, label=self.label, file=sys.stderr)
+            self.bar.__enter__()
+        self.bar.update(done - self.done)
+        self.done = done
+        if done == total:
+            self.bar.__exit__(None, None, None)
+
+
+@main.command(epilog="""\b
+Examples:
+  bige render squats1.mot samples/sample_000.mot --out overlay.mp4 --sheet overlay.png
+  bige render squats1.mot target.mot --video cam0.mp4 --camera cameraIntrinsicsExtrinsics.pickle \\
+      --slow 0.5 --out overlay.mp4
+The first motion is the athlete (solid), the others are targets (translucent ghosts).""")
+@click.argument("motions", metavar="MOTION.mot [MORE.mot ...]", nargs=-1, required=True,
+                type=click.Path(dir_okay=False, path_type=Path))
+@click.option("--bundle", type=click.Path(file_okay=False, path_type=Path), default=None,
+              help="Model bundle for the activation bars [default: the embedded one].")
+@_with_constraints
+@_with_video
+@click.option("--views", default="side,front", show_default=True,
+              help="Comma-separated views: side, front (empty for the video panel only).")
+@click.option("--slow", default=1.0, show_default=True, help="Playback speed (0.5 = half speed).")
+@click.option("--fps", default=30.0, show_default=True)
+@click.option("--out", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="Output video (.mp4, H.264).")
+@click.option("--sheet", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="Contact sheet PNG: key frames at 0, 25, 50, 75, 100 %% of the squat cycle.")
+@_with_units
+def render(motions: tuple[Path, ...], bundle: Path | None, preset: str | None, constraints_file: Path | None,
+           video: Path | None, camera: Path | None, placement: str, video_offset: float, model: Path | None,
+           views: str, slow: float, fps: float, out: Path | None, sheet: Path | None,
+           in_degrees: bool | None) -> None:
+    """Overlay video of one or more motions: skeletons, angles and activation bars."""
+    from .bundle import Bundle
+    from .motion_io import read_motion
+    from .render import RenderOptions, build_tracks
+    from .render import render as render_scene
+    from .skeleton import load_skeleton
+
+    if out is None and sheet is None:
+        raise BigeError("nothing to render: give --out FILE.mp4 and/or --sheet FILE.png")
+    if out is not None and out.suffix.lower() != ".mp4":
+        raise BigeError(f"{out}: the video is written as MP4; name it .mp4")
+    constraints = _load_constraints(preset, constraints_file)
+    options = RenderOptions(tuple(v for v in views.split(",") if v), slow, fps, constraints.muscle,
+                            constraints.activation_band)
+    source, cam = _open_video(video, camera, placement, video_offset)
+    b = Bundle.open(bundle)
+    skeleton = load_skeleton(model) if model else b.skeleton
+    loaded = [read_motion(m, in_degrees=in_degrees) for m in motions]
+    tracks = build_tracks(loaded, [m.stem for m in motions], skeleton, b, constraints.muscle)
+    result = render_scene(tracks, skeleton, out, sheet, options, source, cam,
+                          progress=_Progress("rendering"))
+    if out is not None:
+        click.echo(f"{result['frames']} frames {result['size'][0]}x{result['size'][1]} at {fps:g} fps "
+                   f"({result['duration_s']:.1f} s, {result['codec']}) -> {out}")
+    if sheet is not None:
+        click.echo(f"contact sheet -> {sheet}")
+
+
+@main.command(epilog="""\b
+Examples:
+  bige coach squats1.mot --preset vasmed_035_045 --out coaching
+  bige coach squats1.mot --model subject_scaled.osim --video cam0.mp4 \\
+      --camera cameraIntrinsicsExtrinsics.pickle --out coaching
+Writes corrected.mot, corrected_activations.sto, coach.json, coach.txt, overlay.mp4, overlay.png.""")
+@click.argument("athlete", metavar="ATHLETE.mot", type=click.Path(dir_okay=False, path_type=Path))
+@click.option("--bundle", type=click.Path(file_okay=False, path_type=Path), default=None,
+              help="Model bundle [default: the embedded one].")
+@_with_constraints
+@_with_video
+@click.option("--out", required=True, type=click.Path(file_okay=False, path_type=Path))
+@click.option("--per-rep", default=4, show_default=True, help="Search candidates per athlete rep.")
+@click.option("--proximity", default=2.0, show_default=True,
+              help="Weight of the pull toward the athlete's own squat.")
+@click.option("--generations", default=30, show_default=True, help="CMA-ES generations.")
+@click.option("--seed", default=0, show_default=True)
+@click.option("--threads", default=1, show_default=True, help="onnxruntime threads.")
+@click.option("--no-video", is_flag=True, help="Skip the overlay video and contact sheet.")
+@_with_units
+def coach(athlete: Path, bundle: Path | None, preset: str | None, constraints_file: Path | None,
+          video: Path | None, camera: Path | None, placement: str, video_offset: float, model: Path | None,
+          out: Path, per_rep: int, proximity: float, generations: int, seed: int, threads: int,
+          no_video: bool, in_degrees: bool | None) -> None:
+    """Correct an athlete's squat: the smallest change that meets the constraints."""
+    from .bundle import Bundle
+    from .coach import CoachConfig, corrected_motion, summary, summary_text
+    from .coach import coach as run_coach
+    from .motion_io import atomic_write_text, read_motion, write_activations, write_motion
+    from .render import RenderOptions, build_tracks
+    from .render import render as render_scene
+    from .search import SearchConfig
+    from .skeleton import load_skeleton
+
+    constraints = _load_constraints(preset, constraints_file)
+    source, cam = _open_video(video, camera, placement, video_offset)
+    motion = read_motion(athlete, in_degrees=in_degrees)
+    b = Bundle.open(bundle, threads=threads)
+    skeleton = load_skeleton(model) if model else None
+    config = CoachConfig(per_rep, proximity, search=SearchConfig(generations=generations, seed=seed))
+    result = run_coach(motion, constraints, b, skeleton, config)
+    report = summary(result, constraints)
+    report["file"], report["constraints"] = str(athlete), constraints.name
+    corrected = corrected_motion(result)
+    write_motion(corrected, out / "corrected.mot")
+    write_activations(out / "corrected_activations.sto", corrected.time, result.corrected.activations)
+    atomic_write_text(out / "coach.json", json.dumps(report, indent=1) + "\n")
+    text = summary_text(report, athlete.name)
+    atomic_write_text(out / "coach.txt", text)
+    if not no_video:
+        body = skeleton or b.skeleton
+        tracks = build_tracks([motion, corrected], [athlete.stem, "corrected"], body, b, constraints.muscle)
+        options = RenderOptions(band=constraints.activation_band, muscle=constraints.muscle)
+        render_scene(tracks, body, out / "overlay.mp4", out / "overlay.png", options, source, cam,
+                     progress=_Progress("rendering"))
+    click.echo(text, nl=False)
+    click.echo(f"-> {out}/ (corrected.mot, coach.json, coach.txt"
+               f"{'' if no_video else ', overlay.mp4, overlay.png'})")
+
+
 if __name__ == "__main__":
     main()

@@ -187,30 +187,23 @@ def save_fk(path, motion, skeleton: Skeleton) -> None:  # type: ignore[no-untype
     time (T,), bodies (B,), positions (T, B, 3), rotations (T, B, 3, 3), joints (J,),
     joint_centers (T, J, 3), contacts (C,), contact_positions (T, C, 3), contact_radius (C,),
     center_of_mass (T, 3); metres, ground frame."""
-    import os
-    import tempfile
-    from pathlib import Path
+    import io
+
+    from .motion_io import atomic_write_bytes
 
     pose = forward_kinematics(skeleton, motion.q)
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            np.savez(
-                f,
-                time=motion.time,
-                bodies=np.array(skeleton.body_names),
-                positions=pose.body_positions,
-                rotations=pose.body_rotations,
-                joints=np.array([j.name for j in skeleton.joints]),
-                joint_centers=pose.joint_centers,
-                contacts=np.array([c.name for c in skeleton.contacts]),
-                contact_positions=pose.contact_points,
-                contact_radius=np.array([c.radius for c in skeleton.contacts]),
-                center_of_mass=pose.center_of_mass,
-            )
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    buffer = io.BytesIO()
+    np.savez(
+        buffer,
+        time=motion.time,
+        bodies=np.array(skeleton.body_names),
+        positions=pose.body_positions,
+        rotations=pose.body_rotations,
+        joints=np.array([j.name for j in skeleton.joints]),
+        joint_centers=pose.joint_centers,
+        contacts=np.array([c.name for c in skeleton.contacts]),
+        contact_positions=pose.contact_points,
+        contact_radius=np.array([c.radius for c in skeleton.contacts]),
+        center_of_mass=pose.center_of_mass,
+    )
+    atomic_write_bytes(path, buffer.getvalue())

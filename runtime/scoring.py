@@ -10,28 +10,26 @@ import numpy as np
 from . import terms as T
 from .bundle import Bundle
 from .constraints import Constraints
-from .coordinates import to_origin
+from .coordinates import INDEX, to_origin
 from .generate import table3_per_sample
+from .kinematics import forward_kinematics
+from .motion import Motion
 from .motion_io import read_motion
 from .objective import Candidates, Objective
 from .segment import find_reps
+from .skeleton import Skeleton
 
 
-def score_motion(path: Path, constraints: Constraints, bundle: Path | None = None,
-                 in_degrees: bool | None = None) -> dict:
-    motion = read_motion(path, in_degrees=in_degrees)
-    b = Bundle.open(bundle)
-    reps = find_reps(motion)
-    spans = [(r.start, r.end) for r in reps] or [(motion.time[0], motion.time[-1])]
-    qs, durations = [], []
-    for start, end in spans:
-        part = motion.between(start, end).resample_frames(b.frames)
-        qs.append(to_origin(part.q)[0])
-        durations.append(end - start)
-    q = np.stack(qs)
-    x = b.normalise(q)
-    activations = b.activations(x).astype(np.float64)
-    contacts = b.fk(q).contact_points
+def rep_q(motion: Motion, spans: list[tuple[float, float]], frames: int) -> np.ndarray:
+    """(reps, frames, 33) each rep resampled to the bundle's frames, pelvis (x, z) from zero."""
+    return np.stack([to_origin(motion.between(s, e).resample_frames(frames).q)[0] for s, e in spans])
+
+
+def score_reps(b: Bundle, q: np.ndarray, durations: list[float], constraints: Constraints,
+               skeleton: Skeleton | None = None) -> list[dict]:
+    """Every term, constraint and Table 3 figure of each of the motions q (R, frames, 33)."""
+    activations = b.activations(b.normalise(q)).astype(np.float64)
+    contacts = forward_kinematics(skeleton or b.skeleton, q).contact_points
     latents = b.encode(q)
     objective = Objective(constraints, bank=b.bank)
     c = Candidates(q, contacts, activations, latents)
@@ -39,16 +37,32 @@ def score_motion(path: Path, constraints: Constraints, bundle: Path | None = Non
     total = objective.total(values)
     met = objective.met(c)
     peaks = np.asarray(T.peak_activation(activations, constraints.muscle))
+    tilt = np.asarray(T.pelvis_tilt_at_peak_deg(q, activations, constraints.muscle))
+    hips = np.degrees(q[..., [INDEX["hip_flexion_r"], INDEX["hip_flexion_l"]]]).max(axis=(1, 2))
     out = []
-    for i, (start, end) in enumerate(spans):
+    for i in range(len(q)):
         row = table3_per_sample(q[i : i + 1], activations[i : i + 1], durations[i],
                                 constraints.activation_band, constraints.muscle)[0]
         out.append({
-            "rep": i + 1, "start": round(float(start), 3), "end": round(float(end), 3),
             "objective": float(total[i]), "terms": {k: float(v[i]) for k, v in values.items()},
             "met": {k: bool(v[i]) for k, v in met.items()},
             "peak_activation": [round(float(p), 3) for p in peaks[i]],
             "knee_depth_deg": round(float(T.knee_depth_deg(q[i : i + 1])[0]), 1),
+            "hip_depth_deg": round(float(hips[i]), 1),
+            "tilt_at_peak_deg": round(float(tilt[i]), 1),
             "table3": row,
         })
+    return out
+
+
+def score_motion(path: Path, constraints: Constraints, bundle: Path | None = None,
+                 in_degrees: bool | None = None) -> dict:
+    motion = read_motion(path, in_degrees=in_degrees)
+    b = Bundle.open(bundle)
+    reps = find_reps(motion)
+    spans = [(r.start, r.end) for r in reps] or [(float(motion.time[0]), float(motion.time[-1]))]
+    q = rep_q(motion, spans, b.frames)
+    scores = score_reps(b, q, [e - s for s, e in spans], constraints)
+    out = [{"rep": i + 1, "start": round(float(s), 3), "end": round(float(e), 3), **row}
+           for i, ((s, e), row) in enumerate(zip(spans, scores, strict=True))]
     return {"file": str(path), "constraints": constraints.name, "reps": out}

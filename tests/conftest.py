@@ -45,3 +45,12 @@ def shared_data() -> Path:
 def squat_file() -> Path:
     """A real 100 Hz squat trial in degrees with 35 columns and CRLF line endings."""
     return data_path(SQUAT_TRIALS[0])
+
+
+@pytest.fixture(scope="session")
+def tiny_bundle(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A bundle trained for a few steps by the project's own code (needs the train extra)."""
+    pytest.importorskip("torch", reason="building the test bundle needs the train extra")
+    from bundle_fixture import make_tiny_bundle
+
+    return make_tiny_bundle(tmp_path_factory.mktemp("tiny"))

@@ -18,14 +18,6 @@ from bige.runtime.objective import Objective
 from bige.runtime.search import SearchConfig, search
 
 
-@pytest.fixture(scope="session")
-def tiny_bundle(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    pytest.importorskip("torch", reason="building the test bundle needs the train extra")
-    from bundle_fixture import make_tiny_bundle
-
-    return make_tiny_bundle(tmp_path_factory.mktemp("tiny"))
-
-
 def test_cma_solves_a_quadratic() -> None:
     es = CMA(np.zeros(10), 1.0, seed=1)
     for _ in range(200):

@@ -157,7 +157,8 @@ def static_optimization(
 
 
 def moco_inverse(
-    motion: Motion, model_path: Path, forces: GroundForces, mesh_interval: float = 0.02
+    motion: Motion, model_path: Path, forces: GroundForces, mesh_interval: float = 0.02,
+    tolerance: float = 1e-2, max_iterations: int = 1500,
 ) -> tuple[np.ndarray, np.ndarray, float]:
     """MocoInverse (CasADi, bundled in OpenSim's wheel) with the same model, actuators and forces:
     DeGroote-Fregly muscles without tendon compliance or passive fibre forces, activations
@@ -189,6 +190,14 @@ def moco_inverse(
         inverse.set_final_time(float(motion.time[-1]))
         inverse.set_mesh_interval(mesh_interval)
         inverse.set_kinematics_allow_extra_columns(True)
+        # the same cost as static optimisation (squared activations, not excitations), so the two
+        # differ only by what they are asked to differ by: activation dynamics over the whole rep
+        inverse.set_minimize_sum_squared_activations(True)
+        # Ipopt's dual infeasibility stalls near 0.1-0.5 at Moco's default 1e-3 on this model (137
+        # iterations, 52 minutes, no convergence); 1e-2 is well below the 0.1 being checked
+        inverse.set_convergence_tolerance(tolerance)
+        inverse.set_constraint_tolerance(1e-3)
+        inverse.set_max_iterations(max_iterations)
         started = time.perf_counter()
         with _in_folder(folder):   # Moco drops delete_this_to_stop_optimization_*.txt here
             solution = inverse.solve().getMocoSolution()
