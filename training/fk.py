@@ -55,71 +55,76 @@ class ForwardKinematics(nn.Module):
         for _, slot in self.layout.coupled:                          # the patella's beta
             values.append(self._function(slot, values, p, n))
 
-        eye = torch.eye(3, dtype=q.dtype, device=q.device)
+        # Structure of arrays, poses last: a rotation is (3, 3, N), a position (3, N), and every
+        # product is written out as broadcast multiply-adds. Batched (N, 3, 3) @ (N, 3, 3) products
+        # become thousands of tiny GEMMs in onnxruntime; this layout made the search's pipeline
+        # graph 3x faster (REFERENCE §5 measured the same on the full model).
+        eye = torch.eye(3, dtype=q.dtype, device=q.device)[:, :, None]
         rotations: list[Tensor] = []
         positions: list[Tensor] = []
         centers: list[Tensor] = []
         for joint in self.layout.joints:
             if joint.parent < 0:
-                r_gp = eye.expand(n, 3, 3)
-                p_gp = torch.zeros(n, 3, dtype=q.dtype, device=q.device)
+                r_gp, p_gp = eye, torch.zeros(3, 1, dtype=q.dtype, device=q.device)
             else:
                 r_gp, p_gp = rotations[joint.parent], positions[joint.parent]
-            r_pf = p[joint.parent_rotation : joint.parent_rotation + 9].reshape(3, 3)
-            t_pf = p[joint.parent_translation : joint.parent_translation + 3]
-            r_bm = p[joint.child_rotation : joint.child_rotation + 9].reshape(3, 3)
-            t_bm = p[joint.child_translation : joint.child_translation + 3]
+            r_pf = p[joint.parent_rotation : joint.parent_rotation + 9].reshape(3, 3, 1)
+            t_pf = p[joint.parent_translation : joint.parent_translation + 3].reshape(3, 1)
+            r_bm = p[joint.child_rotation : joint.child_rotation + 9].reshape(3, 3).T.reshape(3, 3, 1)
+            t_bm = p[joint.child_translation : joint.child_translation + 3].reshape(3, 1)
 
-            r_fm = eye.expand(n, 3, 3)
+            r_fm = eye
             for axis in joint.rotations:
                 if axis.function.kind == "constant" and axis.function.source < 0:
                     angle = p[axis.function.start].expand(n)
                 else:
                     angle = self._function(axis.function, values, p, n)
-                r_fm = r_fm @ self._rotation(axis.axis, angle)
-            t_fm = torch.zeros(n, 3, dtype=q.dtype, device=q.device)
+                r_fm = _mm(r_fm, self._rotation(axis.axis, angle))
+            t_fm = torch.zeros(3, 1, dtype=q.dtype, device=q.device)
             for axis in joint.translations:
                 direction = self.directions[self._direction_index[axis.axis]].to(q.dtype)
-                t_fm = t_fm + self._function(axis.function, values, p, n)[:, None] * direction
+                t_fm = t_fm + self._function(axis.function, values, p, n)[None, :] * direction[:, None]
 
-            r_gf = r_gp @ r_pf                                       # (N, 3, 3)
-            p_gf = p_gp + r_gp @ t_pf                                # (N, 3)
-            r_gm = r_gf @ r_fm
-            p_gm = p_gf + (r_gf @ t_fm[:, :, None])[:, :, 0]
-            r_gb = r_gm @ r_bm.transpose(0, 1)
-            p_gb = p_gm - r_gb @ t_bm
-            rotations.append(r_gb)
-            positions.append(p_gb)
-            centers.append(p_gm)
+            r_gf = _mm(r_gp, r_pf)                                   # joint's parent frame in ground
+            p_gf = p_gp + _mv(r_gp, t_pf)
+            r_gm = _mm(r_gf, r_fm)                                   # joint's child frame in ground
+            p_gm = p_gf + _mv(r_gf, t_fm)
+            r_gb = _mm(r_gm, r_bm)                                   # child body = M * inverse(offset)
+            p_gb = p_gm - _mv(r_gb, t_bm)
+            rotations.append(r_gb.expand(3, 3, n))
+            positions.append(p_gb.expand(3, n))
+            centers.append(p_gm.expand(3, n))
 
-        body_r = torch.stack(rotations, dim=1)                       # (N, B, 3, 3)
-        body_p = torch.stack(positions, dim=1)                       # (N, B, 3)
-        n_bodies = body_p.shape[1]
+        body_r = torch.stack(rotations)                              # (B, 3, 3, N)
+        body_p = torch.stack(positions)                              # (B, 3, N)
+        n_bodies = body_p.shape[0]
         masses = p[self.layout.masses : self.layout.masses + n_bodies]
         local_com = p[self.layout.mass_centers : self.layout.mass_centers + 3 * n_bodies].reshape(-1, 3)
-        com_world = body_p + (body_r @ local_com[:, :, None])[..., 0]
-        com = (com_world * masses[:, None]).sum(dim=1) / masses.sum()
+        com_world = body_p + (body_r * local_com[:, None, :, None]).sum(dim=2)
+        com = (com_world * masses[:, None, None]).sum(dim=0) / masses.sum()          # (3, N)
         which = list(self.layout.contact_bodies)
         if which:
             local = p[self.layout.contact_locations : self.layout.contact_locations + 3 * len(which)]
             local = local.reshape(-1, 3)
-            contacts = body_p[:, which] + (body_r[:, which] @ local[:, :, None])[..., 0]
+            contacts = body_p[which] + (body_r[which] * local[:, None, :, None]).sum(dim=2)   # (C, 3, N)
         else:
-            contacts = torch.zeros(n, 0, 3, dtype=q.dtype, device=q.device)
+            contacts = torch.zeros(0, 3, n, dtype=q.dtype, device=q.device)
         return (
-            body_p.reshape(*lead, n_bodies, 3),
-            body_r.reshape(*lead, n_bodies, 3, 3),
-            torch.stack(centers, dim=1).reshape(*lead, len(centers), 3),
-            contacts.reshape(*lead, len(which), 3),
-            com.reshape(*lead, 3),
+            body_p.permute(2, 0, 1).reshape(*lead, n_bodies, 3),
+            body_r.permute(3, 0, 1, 2).reshape(*lead, n_bodies, 3, 3),
+            torch.stack(centers).permute(2, 0, 1).reshape(*lead, len(centers), 3),
+            contacts.permute(2, 0, 1).reshape(*lead, len(which), 3),
+            com.T.reshape(*lead, 3),
         )
 
     def _rotation(self, axis: tuple[float, float, float], angle: Tensor) -> Tensor:
+        """(3, 3, N) rotations about a unit axis: cos I + sin K + (1 - cos) a a^T."""
         k = self._axis_index[axis]
-        cos, sin = torch.cos(angle)[:, None, None], torch.sin(angle)[:, None, None]
-        eye = torch.eye(3, dtype=angle.dtype, device=angle.device)
-        cross, outer = self.axis_cross[k].to(angle.dtype), self.axis_outer[k].to(angle.dtype)
-        return cos * eye + sin * cross + (1 - cos) * outer
+        cos, sin = torch.cos(angle), torch.sin(angle)
+        eye = torch.eye(3, dtype=angle.dtype, device=angle.device)[:, :, None]
+        cross = self.axis_cross[k].to(angle.dtype)[:, :, None]
+        outer = self.axis_outer[k].to(angle.dtype)[:, :, None]
+        return eye * cos + cross * sin + outer * (1 - cos)
 
     @staticmethod
     def _function(slot: FunctionSlot, values: list[Tensor], p: Tensor, n: int) -> Tensor:
@@ -144,3 +149,13 @@ class ForwardKinematics(nn.Module):
         below = ys[0] + (x - xs[0]) * b[0]
         above = ys[-1] + (x - xs[-1]) * b[-1]
         return torch.where(x < xs[0], below, torch.where(x > xs[-1], above, inside))
+
+
+def _mm(a: Tensor, b: Tensor) -> Tensor:
+    """Rotation products, poses last: (3, 3, N) x (3, 3, N) -> (3, 3, N) (N may be 1)."""
+    return a[:, 0:1] * b[0:1] + a[:, 1:2] * b[1:2] + a[:, 2:3] * b[2:3]
+
+
+def _mv(a: Tensor, v: Tensor) -> Tensor:
+    """Rotation times vector, poses last: (3, 3, N) x (3, N) -> (3, N)."""
+    return a[:, 0] * v[0:1] + a[:, 1] * v[1:2] + a[:, 2] * v[2:3]
