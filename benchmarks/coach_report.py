@@ -21,6 +21,7 @@ from pathlib import Path
 
 import cv2
 import numpy as np
+from results_io import save
 
 from bige.runtime.bundle import Bundle
 from bige.runtime.coach import CoachConfig, coach, corrected_motion, joint_distance, summary
@@ -30,17 +31,6 @@ from bige.runtime.objective import Objective
 from bige.runtime.render import RenderOptions, build_tracks, render
 from bige.runtime.search import SearchConfig, search
 from bige.runtime.video import mp4_video_codec
-
-RESULTS = Path(__file__).resolve().parent / "results"
-SQUATS = [
-    "trials/opencap-processing_squat/squats1_videoAndMocap.mot",
-    "trials/nimble_subject4/IK/squats1_manual_scaling_ik.mot",
-    "trials/nimble_subject4/IK/squatsAsym1_manual_scaling_ik.mot",
-    "trials/nimble_subject4/IK/squats1_ik.mot",
-    "trials/nimble_subject4/IK/squatsAsym1_ik.mot",
-    "trials/addbiomechanics_expert1/squats1.mot",
-    "trials/addbiomechanics_expert1/squatsAsym1.mot",
-]
 
 
 def decoded_frames(path: Path) -> int:
@@ -118,14 +108,13 @@ def main() -> None:
     report = {"preset": args.preset, "bundle": str(b.path), "generate_n": args.n,
               "generate_seconds": round(generate_seconds, 1), "trials": []}
     with tempfile.TemporaryDirectory() as scratch:
-        for relative in SQUATS:
-            row = coach_trial(args.data / relative, b, args.preset, generated_q, Path(scratch))
+        # every squat trial of the shared data (both IK versions of nimble_subject4), no GRF files
+        trials = sorted(p for p in args.data.glob("trials/**/*squat*.mot") if p.parent.name != "ID")
+        for path in trials:
+            row = coach_trial(path, b, args.preset, generated_q, Path(scratch))
             print(json.dumps({k: v for k, v in row.items() if k != "changes"}), flush=True)
             report["trials"].append(row)
-    RESULTS.mkdir(exist_ok=True)
-    (RESULTS / "coach.json").write_text(json.dumps(report, indent=1) + "\n")
-    (RESULTS / "coach.md").write_text(markdown(report))
-    print(markdown(report))
+    save("coach", report, markdown(report))
 
 
 if __name__ == "__main__":

@@ -12,12 +12,12 @@ constraint column compares like with like. Writes benchmarks/results/tables.md a
 from __future__ import annotations
 
 import argparse
-import json
 import time
 from pathlib import Path
 
 import numpy as np
 import torch
+from results_io import save
 
 from bige.runtime.constraints import load_preset
 from bige.runtime.metrics import KEYS, MotionSet, evaluate
@@ -25,7 +25,6 @@ from bige.runtime.skeleton import default_skeleton
 from bige.training.dataset import load_dataset
 from bige.training.guide import GuideConfig, Models, guide
 
-RESULTS = Path(__file__).resolve().parent / "results"
 BANDS = {"vasmed_015_025": (0.15, 0.25), "vasmed_025_035": (0.25, 0.35), "vasmed_035_045": (0.35, 0.45)}
 TABLE3 = ("pelvis_tilt_deg", "asymmetry_deg", "omega_deg_s", "com_vel_m_s", "com_acc_m_s2", "constraint")
 
@@ -150,10 +149,7 @@ def main() -> None:
     parser.add_argument("--n", type=int, default=20)
     args = parser.parse_args()
     report = run(args.models, args.dataset, args.bundle, args.iterations, args.n)
-    RESULTS.mkdir(exist_ok=True)
-    (RESULTS / "tables.json").write_text(json.dumps(report, indent=1) + "\n")
-    (RESULTS / "tables.md").write_text(markdown(report))
-    print(markdown(report))
+    save("tables", report, markdown(report))
 
 
 if __name__ == "__main__":
