@@ -9,14 +9,13 @@ Writes benchmarks/results/models.json and models.md.
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 import torch
+from results_io import save
 
 from bige.training.train_vqvae import evaluate_vqvae
 
-RESULTS = Path(__file__).resolve().parent / "results"
 PAPER_TABLE1 = {  # R^2, RMSE (supplementary Table 1)
     "soleus_l": (0.639, 0.117), "soleus_r": (0.614, 0.119), "vasint_l": (0.665, 0.068),
     "vasint_r": (0.676, 0.063), "vaslat_l": (0.873, 0.112), "vaslat_r": (0.799, 0.134),
@@ -48,10 +47,7 @@ def main() -> None:
     for muscle, (r2, rmse) in PAPER_TABLE1.items():
         ours = surrogate["table1"][muscle]
         lines.append(f"| {muscle} | {ours['r2']} | {ours['rmse']} | {r2} | {rmse} |")
-    RESULTS.mkdir(exist_ok=True)
-    (RESULTS / "models.json").write_text(json.dumps(report, indent=1) + "\n")
-    (RESULTS / "models.md").write_text("\n".join(lines) + "\n")
-    print("\n".join(lines))
+    save("models", report, "\n".join(lines) + "\n")
 
 
 if __name__ == "__main__":

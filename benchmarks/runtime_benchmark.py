@@ -28,13 +28,13 @@ import time
 from pathlib import Path
 
 import numpy as np
+from results_io import save
 
 from bige.runtime.bundle import Bundle
 from bige.runtime.constraints import load_preset
 from bige.runtime.objective import Objective
 from bige.runtime.search import SearchConfig, search
 
-RESULTS = Path(__file__).resolve().parent / "results"
 PRESET = "vasmed_025_035"
 
 
@@ -191,8 +191,7 @@ def main() -> None:
     report["surrogate_vs_static_optimisation"] = surrogate_vs_static_optimisation(bundle, args.dataset)
     if not args.quick:
         report["scaling"] = scaling(bundle, config)
-    RESULTS.mkdir(exist_ok=True)
-    (RESULTS / "runtime.json").write_text(json.dumps(report, indent=1) + "\n")
+    save("runtime", report)
     print(json.dumps(report, indent=1))
 
 
