@@ -61,7 +61,7 @@ def coach_trial(path: Path, b: Bundle, preset: str, generated_q: np.ndarray, scr
         "meets_constraints": all(result.after["met"].values()),
         "athlete_met_before": all(result.before["met"].values()),
         "candidates_meeting": result.candidates_met, "candidates": result.candidates,
-        "proximity_weight": result.proximity_weight,
+        "likeness_weight": result.likeness_weight,
         "coach_distance_mm": round(1000 * result.distance_m, 1),
         "generate_min_distance_mm": round(1000 * float(generated.min()), 1),
         "generate_median_distance_mm": round(1000 * float(np.median(generated)), 1),

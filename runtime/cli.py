@@ -600,9 +600,9 @@ Writes corrected.mot, corrected_activations.sto, coach.json, coach.txt, overlay.
 @_with_constraints
 @_with_video
 @click.option("--out", required=True, type=click.Path(file_okay=False, path_type=Path))
-@click.option("--per-rep", default=4, show_default=True, help="Search candidates per athlete rep.")
-@click.option("--proximity", default=2.0, show_default=True,
-              help="Weight of the pull toward the athlete's own squat.")
+@click.option("--per-rep", default=3, show_default=True, help="Search candidates per athlete rep.")
+@click.option("--likeness", default=1500.0, show_default=True,
+              help="Weight of the pull toward the athlete's own squat (per m^2 of coordinate change).")
 @click.option("--generations", default=30, show_default=True, help="CMA-ES generations.")
 @click.option("--seed", default=0, show_default=True)
 @click.option("--threads", default=1, show_default=True, help="onnxruntime threads.")
@@ -610,7 +610,7 @@ Writes corrected.mot, corrected_activations.sto, coach.json, coach.txt, overlay.
 @_with_units
 def coach(athlete: Path, bundle: Path | None, preset: str | None, constraints_file: Path | None,
           video: Path | None, camera: Path | None, placement: str, video_offset: float, model: Path | None,
-          out: Path, per_rep: int, proximity: float, generations: int, seed: int, threads: int,
+          out: Path, per_rep: int, likeness: float, generations: int, seed: int, threads: int,
           no_video: bool, in_degrees: bool | None) -> None:
     """Correct an athlete's squat: the smallest change that meets the constraints."""
     from .bundle import Bundle
@@ -627,7 +627,8 @@ def coach(athlete: Path, bundle: Path | None, preset: str | None, constraints_fi
     motion = read_motion(athlete, in_degrees=in_degrees)
     b = Bundle.open(bundle, threads=threads)
     skeleton = load_skeleton(model) if model else None
-    config = CoachConfig(per_rep, proximity, search=SearchConfig(generations=generations, seed=seed))
+    config = CoachConfig(per_rep=per_rep, likeness=likeness,
+                         search=SearchConfig(generations=generations, seed=seed))
     result = run_coach(motion, constraints, b, skeleton, config)
     report = summary(result, constraints)
     report["file"], report["constraints"] = str(athlete), constraints.name

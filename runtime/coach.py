@@ -1,10 +1,13 @@
 """Personal coaching: the smallest change to an athlete's own squat that meets the constraints.
 
 1. Segment the athlete's reps and encode each with the bundle's encoder: the athlete's latents.
-2. Guided search (search.py) started from the codes of the athlete's own reps, with the proximity
-   term pulling toward the athlete's latents instead of the training data's, and weighted up so
-   the search prefers small changes (`CoachConfig.proximity`). If no candidate meets every
-   constraint, the pull is relaxed (divided by 4) and the search runs again, at most
+2. Guided search (search.py) started from the codes of the athlete's own reps and of the training
+   reps that look most like them, with the proximity term pulling toward the athlete's latents
+   instead of the training data's, and a likeness term (terms.likeness: coordinate differences to
+   the nearest athlete rep, scaled to metres) so the search prefers small changes
+   (`CoachConfig.likeness`). Latent proximity alone is not enough: for an athlete the VQ-VAE
+   reconstructs poorly, nearby latents can decode to squats far from theirs. If no candidate meets
+   every constraint, the pull is relaxed (divided by 4) and the search runs again, at most
    `relaxations` times.
 3. Of the candidates that meet every constraint, the corrected squat is the one closest to one of
    the athlete's reps by forward-kinematics joint-position distance (mean over frames and joint
@@ -37,8 +40,10 @@ from .skeleton import Skeleton
 
 @dataclass(frozen=True)
 class CoachConfig:
-    per_rep: int = 4                    # candidates started from each of the athlete's reps
-    proximity: float = 2.0              # weight of the pull toward the athlete's latents
+    per_rep: int = 3                    # candidates started from each of the athlete's reps
+    lookalikes: int = 5                 # candidates started from the training reps most like them
+    proximity: float = 0.01             # weight of the pull toward the athlete's latents
+    likeness: float = 1500.0            # weight of terms.likeness (per m^2)
     relaxations: int = 2                # how often the pull may be divided by 4 when nothing meets
     search: SearchConfig = field(default_factory=lambda: SearchConfig(generations=30))
 
@@ -53,7 +58,7 @@ class Coaching:
     distance_m: float                   # FK joint-position distance corrected <-> that rep
     before: dict
     after: dict
-    proximity_weight: float
+    likeness_weight: float
     candidates: int
     candidates_met: int
     timing: dict
@@ -69,6 +74,16 @@ def joint_distance(a: np.ndarray, b: np.ndarray, skeleton: Skeleton) -> np.ndarr
     ja = forward_kinematics(skeleton, a).joint_centers            # (A, F, J, 3)
     jb = forward_kinematics(skeleton, b).joint_centers
     return np.linalg.norm(ja[:, None] - jb[None], axis=-1).mean(axis=(2, 3))
+
+
+def _lookalike_codes(bundle: Bundle, athlete_q: np.ndarray, skeleton: Skeleton, k: int) -> np.ndarray:
+    """(k, L) codes of the training reps whose decoded squats are nearest the athlete's (FK)."""
+    if k == 0:
+        return np.zeros((0, bundle.tokens), dtype=np.int64)
+    codes = np.unique(bundle.bank_codes, axis=0)
+    decoded = bundle.decode_codes(codes).astype(np.float64)
+    nearest = joint_distance(decoded, athlete_q, skeleton).min(axis=1)
+    return codes[np.argsort(nearest)[:k]]
 
 
 def personal_fk_params(bundle: Bundle, skeleton: Skeleton | None) -> np.ndarray | None:
@@ -93,13 +108,15 @@ def coach(motion: Motion, constraints: Constraints, bundle: Bundle, skeleton: Sk
     parts = [to_origin(motion.between(s, e).resample_frames(frames).q) for s, e in spans]
     athlete_q, offsets = np.stack([p[0] for p in parts]), np.stack([p[1] for p in parts])
     latents = bundle.encode(athlete_q)
-    starts = np.repeat(bundle.nearest_codes(latents), config.per_rep, axis=0)
     fk_params = personal_fk_params(bundle, skeleton)
     body = skeleton or bundle.skeleton
+    starts = np.concatenate([np.repeat(bundle.nearest_codes(latents), config.per_rep, axis=0),
+                             _lookalike_codes(bundle, athlete_q, body, config.lookalikes)])
 
-    weight = config.proximity
+    weight = config.likeness
     for attempt in range(config.relaxations + 1):
-        objective = Objective(constraints.with_weights(proximity=weight), bank=latents)
+        objective = Objective(constraints.with_weights(proximity=config.proximity), bank=latents,
+                              target=athlete_q, likeness_weight=weight)
         samples, timing = search(bundle, objective, len(starts), config.search, fk_params=fk_params,
                                  starts=starts)
         met = [i for i, s in enumerate(samples) if all(s.met.values())]
@@ -151,7 +168,7 @@ def summary(c: Coaching, constraints: Constraints) -> dict:
         "rep": c.rep + 1, "rep_start_s": round(start, 3), "rep_end_s": round(end, 3),
         "reps": len(c.spans),
         "joint_distance_mm": round(1000 * c.distance_m, 1),
-        "proximity_weight": c.proximity_weight,
+        "likeness_weight": c.likeness_weight,
         "candidates": c.candidates, "candidates_meeting_constraints": c.candidates_met,
         "changes": lines, "before": b, "after": a,
         "search_seconds": round(c.timing["wall_s"], 2),

@@ -26,9 +26,12 @@ class Candidates:
 
 
 class Objective:
-    def __init__(self, constraints: Constraints, bank: Array | None = None) -> None:
+    def __init__(self, constraints: Constraints, bank: Array | None = None,
+                 target: Array | None = None, likeness_weight: float = 0.0) -> None:
         self.constraints = constraints
         self.bank = bank            # (N, L, D) latents to stay near (training data or athlete)
+        self.target = target        # (R, T, 33) motions to stay like (coaching: the athlete's reps)
+        self.weights = constraints.weights | {"likeness": likeness_weight}
 
     def terms(self, c: Candidates) -> dict[str, Array]:
         """Every term with a non-zero weight, each (B,), before weighting."""
@@ -52,11 +55,13 @@ class Objective:
             out["depth"] = T.depth(c.q, k.depth_min_deg)
         if w["proximity"] and self.bank is not None and c.latents is not None:
             out["proximity"] = T.proximity(c.latents, self.bank)
+        if self.weights["likeness"] and self.target is not None:
+            out["likeness"] = T.likeness(c.q, self.target)
         return out
 
     def total(self, values: dict[str, Array]) -> Array:
         """(B,) weighted sum of the terms."""
-        weights = self.constraints.weights
+        weights = self.weights
         names = list(values)
         total = weights[names[0]] * values[names[0]]
         for name in names[1:]:

@@ -163,3 +163,19 @@ def proximity(latents: Array, bank: Array) -> Array:
     if _ops.is_numpy(latents):
         return np.maximum(distance.min(axis=1), 0.0)
     return distance.amin(dim=1).clamp(min=0.0)
+
+
+# Metres of joint displacement per radian of a coordinate: about a thigh's length. Turns a
+# coordinate difference into roughly the distance the joints it moves travel.
+SEGMENT_M = 0.45
+LIKENESS_SCALE = np.array([SEGMENT_M if r else 1.0 for r in IS_ROTATION])
+
+
+def likeness(q: Array, target: Array) -> Array:
+    """Coaching's pull toward the athlete: mean squared coordinate difference (m^2, rotations
+    scaled by SEGMENT_M) of each sample (B, T, 33) to the nearest of the target motions (R, T, 33).
+    A cheap stand-in, inside the search, for the FK joint-position distance coaching reports."""
+    scale = LIKENESS_SCALE if _ops.is_numpy(q) else q.new_tensor(LIKENESS_SCALE)
+    d = (q[:, None] - target[None]) * scale                         # (B, R, T, 33)
+    per_target = _ops.mean(d**2, (2, 3))
+    return per_target.min(axis=1) if _ops.is_numpy(q) else per_target.amin(dim=1)

@@ -30,7 +30,7 @@ def test_coach_stays_closer_to_the_athlete_than_generate(tiny_bundle: Path) -> N
     b = Bundle.open(tiny_bundle)
     constraints = load_preset("vasmed_025_035")
     result = coach(motion, constraints, b, config=CoachConfig(per_rep=1, search=QUICK))
-    assert len(result.spans) == 5 and result.candidates == 5
+    assert len(result.spans) == 5 and result.candidates == 5 + 5      # own codes + look-alikes
     # the chosen candidate is the closest of those meeting every constraint (or of all, if none)
     q = result.corrected.q[None].astype(np.float64)
     distances = joint_distance(q, result.athlete_q, b.skeleton)[0]

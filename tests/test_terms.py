@@ -42,17 +42,25 @@ def test_values_by_hand() -> None:
     contacts[0, :, 0, 1] = -0.01                               # point 0 is the lowest
     contacts[0, :, 0, 0] = [0.0, 0.02, 0.02]                   # slides 2 cm, then stops
     assert T.sliding(contacts)[0] == pytest.approx((0.02**2 + 0.0) / 2)
+    # likeness: 0 to itself; a 0.1 rad knee change on all frames is 0.1 * SEGMENT_M metres on 1 of 33
+    target = np.stack([np.zeros((5, 33)), np.full((5, 33), 3.0)])
+    moved = np.zeros((2, 5, 33))
+    moved[1, :, INDEX["knee_angle_r"]] = 0.1
+    assert T.likeness(moved, target) == pytest.approx([0.0, (0.1 * T.SEGMENT_M) ** 2 / 33])
 
 
 def test_numpy_and_torch_give_the_same_terms() -> None:
     torch = pytest.importorskip("torch", reason="the train extra (torch) is not installed")
     c = batch()
-    objective = Objective(load_preset("deep_symmetric"), bank=np.random.default_rng(1).normal(size=(7, 5, 8)))
+    rng = np.random.default_rng(1)
+    objective = Objective(load_preset("deep_symmetric"), bank=rng.normal(size=(7, 5, 8)),
+                          target=rng.normal(size=(3, 20, 33)), likeness_weight=10.0)
     ours = objective.terms(c)
     as_torch = Candidates(*(torch.tensor(v) for v in (c.q, c.contacts, c.activations, c.latents)))
-    objective_t = Objective(objective.constraints, bank=torch.tensor(objective.bank))
+    objective_t = Objective(objective.constraints, bank=torch.tensor(objective.bank),
+                            target=torch.tensor(objective.target), likeness_weight=10.0)
     theirs = objective_t.terms(as_torch)
-    assert set(ours) == set(theirs) and "proximity" in ours and "depth" in ours
+    assert set(ours) == set(theirs) and {"proximity", "depth", "likeness"} <= set(ours)
     for name in ours:
         np.testing.assert_allclose(theirs[name].numpy(), ours[name], rtol=1e-12, err_msg=name)
     np.testing.assert_allclose(objective_t(as_torch).numpy(), objective(c), rtol=1e-12)
