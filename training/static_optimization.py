@@ -200,7 +200,10 @@ def moco_inverse(
         inverse.set_max_iterations(max_iterations)
         started = time.perf_counter()
         with _in_folder(folder):   # Moco drops delete_this_to_stop_optimization_*.txt here
-            solution = inverse.solve().getMocoSolution()
+            # keep the MocoInverseSolution alive: getMocoSolution() returns a reference into it,
+            # and a temporary freed by Python left a dangling pointer (a segfault on first use)
+            result = inverse.solve()
+            solution = result.getMocoSolution()
         seconds = time.perf_counter() - started
         if not solution.success():
             raise BigeError(f"MocoInverse did not converge for {motion.name or 'the motion'}")
