@@ -74,9 +74,11 @@ def test_presets_ship_the_paper_bands() -> None:
     bands = {c.activation_band for c in found.values()}
     assert {(0.15, 0.25), (0.25, 0.35), (0.35, 0.45)} <= bands
     assert "deep_symmetric" in found and found["deep_symmetric"].depth_min_deg == 100.0
-    weights = found["vasmed_025_035"].weights
-    assert {k: v for k, v in weights.items() if k != "muscle_activation"} == {
-        k: v for k, v in TABLE3_WEIGHTS.items() if k != "muscle_activation"}
+    band = found["vasmed_025_035"]
+    changed = {"muscle_activation", "angular_velocity"}        # each explained in the preset file
+    assert {k: v for k, v in band.weights.items() if k not in changed} == {
+        k: v for k, v in TABLE3_WEIGHTS.items() if k not in changed}
+    assert band.weights["angular_velocity"] == 0.05 and band.tilt_band_deg == (-40.0, -27.0)
     with pytest.raises(BigeError, match="unknown preset 'nope'; available: deep_symmetric"):
         load_preset("nope")
 
