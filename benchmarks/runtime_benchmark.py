@@ -112,14 +112,20 @@ def gradient_reference(models: Path, dataset: Path, n: int, iterations: int) -> 
             "iterations": iterations, "n": n}
 
 
-def time_to_reach(bundle: Bundle, n: int, target: float, config: SearchConfig) -> dict:
+def time_to_reach(bundle: Bundle, n: int, target: float, config: SearchConfig, budget_s: float) -> dict:
+    """When the search's mean best objective first reaches `target`, and where it stands after
+    `budget_s` (the target ratio times the gradient reference's wall time)."""
     objective = Objective(load_preset(PRESET), bank=bundle.bank)
     samples, timing = search(bundle, objective, n, config)
     curve = np.mean([s.trace for s in samples], axis=0)               # mean best per step
+    stamps = np.array(timing["stamps_s"])
     reached = np.flatnonzero(curve <= target)
+    within = np.flatnonzero(stamps <= budget_s)
     return {"final_objective_mean": float(np.mean([s.objective for s in samples])),
             "wall_s": timing["wall_s"],
-            "time_to_target_s": float(timing["stamps_s"][reached[0]]) if reached.size else None,
+            "time_to_target_s": float(stamps[reached[0]]) if reached.size else None,
+            "budget_s": budget_s,
+            "objective_at_budget": float(curve[within[-1]]) if within.size else None,
             "outside_onnxruntime_share": timing["outside_onnxruntime_share"],
             "candidates": timing["candidates"]}
 
@@ -181,7 +187,7 @@ def main() -> None:
     report["pipeline"] = throughput | {"gemm_flop_per_s_1_thread": gemm,
                                        "ratio_to_gemm": throughput["flop_per_s"] / gemm}
     reference = gradient_reference(args.models, args.dataset, 20, iterations)
-    reached = time_to_reach(bundle, 20, reference["objective_mean"], config)
+    reached = time_to_reach(bundle, 20, reference["objective_mean"], config, 0.2 * reference["wall_s"])
     report["search_vs_gradient"] = {
         "gradient": reference, "search": reached,
         "ratio": (reached["time_to_target_s"] / reference["wall_s"]
