@@ -11,7 +11,7 @@
 6. Generation time against n (1, 5, 20, 80) and against frames per sample (64, 100, 160).
 
     python benchmarks/runtime_benchmark.py --bundle cache/bundle --models cache/models \
-        --dataset cache/dataset [--quick]
+        --dataset cache/dataset [--quick] [--parts pipeline,search,memory,surrogate,scaling]
 
 Writes benchmarks/results/runtime.json.
 """
@@ -28,7 +28,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-from results_io import save
+from results_io import RESULTS, save
 
 from bige.runtime.bundle import Bundle
 from bige.runtime.constraints import load_preset
@@ -175,27 +175,36 @@ def main() -> None:
     parser.add_argument("--bundle", type=Path, default=Path("cache/bundle"))
     parser.add_argument("--models", type=Path, default=Path("cache/models"))
     parser.add_argument("--dataset", type=Path, default=Path("cache/dataset"))
-    parser.add_argument("--quick", action="store_true", help="300 gradient iterations, fewer sizes")
+    parser.add_argument("--quick", action="store_true", help="300 gradient iterations")
+    parser.add_argument("--parts", default="pipeline,search,memory,surrogate,scaling",
+                        help="which parts to run (the other figures of an earlier run are kept)")
     args = parser.parse_args()
+    parts = set(args.parts.split(","))
     bundle = Bundle.open(args.bundle, threads=1)
     config = SearchConfig()
     iterations = 300 if args.quick else 3000
-    report: dict = {"machine": {"cpus": __import__("os").cpu_count()}, "preset": PRESET}
+    earlier = RESULTS / "runtime.json"
+    report: dict = json.loads(earlier.read_text()) if earlier.exists() else {}
+    report |= {"machine": {"cpus": __import__("os").cpu_count()}, "preset": PRESET}
 
-    gemm = gemm_flops(1)
-    throughput = pipeline_throughput(bundle)
-    report["pipeline"] = throughput | {"gemm_flop_per_s_1_thread": gemm,
-                                       "ratio_to_gemm": throughput["flop_per_s"] / gemm}
-    reference = gradient_reference(args.models, args.dataset, 20, iterations)
-    reached = time_to_reach(bundle, 20, reference["objective_mean"], config, 0.2 * reference["wall_s"])
-    report["search_vs_gradient"] = {
-        "gradient": reference, "search": reached,
-        "ratio": (reached["time_to_target_s"] / reference["wall_s"]
-                  if reached["time_to_target_s"] is not None else None)}
-    report["outside_onnxruntime_share"] = reached["outside_onnxruntime_share"]
-    report["peak_rss_mb_generate_n20"] = peak_memory_of_generate(args.bundle, 20)
-    report["surrogate_vs_static_optimisation"] = surrogate_vs_static_optimisation(bundle, args.dataset)
-    if not args.quick:
+    if "pipeline" in parts:
+        gemm = gemm_flops(1)
+        throughput = pipeline_throughput(bundle)
+        report["pipeline"] = throughput | {"gemm_flop_per_s_1_thread": gemm,
+                                           "ratio_to_gemm": throughput["flop_per_s"] / gemm}
+    if "search" in parts:
+        reference = gradient_reference(args.models, args.dataset, 20, iterations)
+        reached = time_to_reach(bundle, 20, reference["objective_mean"], config, 0.2 * reference["wall_s"])
+        report["search_vs_gradient"] = {
+            "gradient": reference, "search": reached,
+            "ratio": (reached["time_to_target_s"] / reference["wall_s"]
+                      if reached["time_to_target_s"] is not None else None)}
+        report["outside_onnxruntime_share"] = reached["outside_onnxruntime_share"]
+    if "memory" in parts:
+        report["peak_rss_mb_generate_n20"] = peak_memory_of_generate(args.bundle, 20)
+    if "surrogate" in parts:
+        report["surrogate_vs_static_optimisation"] = surrogate_vs_static_optimisation(bundle, args.dataset)
+    if "scaling" in parts:
         report["scaling"] = scaling(bundle, config)
     save("runtime", report)
     print(json.dumps(report, indent=1))
