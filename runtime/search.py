@@ -81,8 +81,9 @@ class Evaluator:
         self.seconds += time.perf_counter() - started
         self.calls += 1
         self.candidates += len(latents)
-        c = Candidates(out["q"].astype(np.float64), out["contacts"].astype(np.float64),
-                       out["activations"].astype(np.float64), latents)
+        # the terms in onnxruntime's float32: float64 copies cost 60 % of the objective's time,
+        # and the search only compares values (the reported figures are recomputed in float64)
+        c = Candidates(out["q"], out["contacts"], out["activations"], latents)
         terms = self.objective.terms(c)
         return np.asarray(self.objective.total(terms)), terms, out
 
@@ -163,9 +164,11 @@ def search(bundle: Bundle, objective: Objective, n: int, config: SearchConfig = 
 
     latents, values = _refine(evaluate, codebook[best_codes], best_value, bundle.bank, config,
                               traces, progress, total_steps, stamps, started)
-    final_values, terms, out = evaluate(latents)
-    met = objective.met(Candidates(out["q"].astype(np.float64), out["contacts"].astype(np.float64),
-                                   out["activations"].astype(np.float64), latents))
+    _, _, out = evaluate(latents)
+    final = Candidates(out["q"].astype(np.float64), out["contacts"].astype(np.float64),
+                       out["activations"].astype(np.float64), latents)
+    terms = objective.terms(final)
+    final_values, met = np.asarray(objective.total(terms)), objective.met(final)
     samples = [
         Sample(best_codes[i], latents[i], float(final_values[i]),
                {k: float(v[i]) for k, v in terms.items()}, {k: bool(v[i]) for k, v in met.items()},
