@@ -25,11 +25,10 @@ from bige.training.activations import (
     PAD_S,
     RepJob,
     lowpass_motion,
+    plan,
     read_activations,
-    rep_key,
     run_job,
 )
-from bige.training.dataset import load_dataset
 
 RESULTS = Path(__file__).resolve().parent / "results"
 KEY_MUSCLES = ("vasmed", "vaslat", "vasint", "soleus", "gasmed", "gaslat", "glmax1", "glmax2",
@@ -69,7 +68,8 @@ def moco_check(job: RepJob, mesh_interval: float = 0.02, tolerance: float = 1e-2
 
 def grf_check(dataset: Path, generic: Path, scratch: Path) -> dict:
     """nimble_subject4: measured-GRF activations (dataset cache) vs estimated-GRF ones."""
-    jobs = [j for j in plan_all(dataset, generic) if j.key.startswith("nimble_subject4")]
+    every = plan(dataset, generic, include_done=True, measured_grf=False)   # estimated GRFs only
+    jobs = [j for j in every if j.key.startswith("nimble_subject4")]
     scratch.mkdir(parents=True, exist_ok=True)
     todo = [j for j in jobs if not (scratch / f"{j.key}.json").exists()]
     with ProcessPoolExecutor(2) as pool:
@@ -146,8 +146,8 @@ def main() -> None:
     target = RESULTS / "activation_validation.json"
     report = json.loads(target.read_text()) if target.exists() else {}
     if "moco" in parts:
-        first = [j for j in plan_all(args.dataset, args.generic_model)
-                 if j.key.startswith("opencap-processing_squat")][0]
+        every = plan(args.dataset, args.generic_model, include_done=True, measured_grf=False)
+        first = [j for j in every if j.key.startswith("opencap-processing_squat")][0]
         report["moco"] = moco_check(first, args.mesh_interval, args.moco_tolerance)
     if "grf" in parts:
         report["grf"] = grf_check(args.dataset, args.generic_model, Path("cache/validation_estimated_grf"))
@@ -157,18 +157,6 @@ def main() -> None:
     if {"grf", "residuals"} <= set(report):
         (RESULTS / "activation_validation.md").write_text(markdown(report))
         print(markdown(report))
-
-
-def plan_all(dataset: Path, generic: Path) -> list[RepJob]:
-    """Every original rep as a job, including those already optimised."""
-    data = load_dataset(dataset)
-    jobs = []
-    for i, rep in enumerate(data.manifest["reps"]):
-        if not rep["mirrored"]:
-            model = data.manifest["subjects"][rep["subject"]]["model"] or str(generic)
-            jobs.append(RepJob(rep_key(rep), rep["source"], rep["start"], rep["end"],
-                               data.arrays["q"][i], model, None, False))
-    return jobs
 
 
 if __name__ == "__main__":

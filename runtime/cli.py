@@ -512,7 +512,7 @@ def _open_video(video: Path | None, camera: Path | None, placement: str, offset:
     from .camera import load_camera
     from .video import VideoSource
 
-    if (video is None) != (camera is None):
+    if (video is None) != (camera is None):   # render checks too; here coach fails before its search
         raise BigeError("--video and --camera go together")
     if video is None:
         return None, None
@@ -567,8 +567,6 @@ def render(motions: tuple[Path, ...], bundle: Path | None, preset: str | None, c
     from .render import render as render_scene
     from .skeleton import load_skeleton
 
-    if out is None and sheet is None:
-        raise BigeError("nothing to render: give --out FILE.mp4 and/or --sheet FILE.png")
     if out is not None and out.suffix.lower() != ".mp4":
         raise BigeError(f"{out}: the video is written as MP4; name it .mp4")
     constraints = _load_constraints(preset, constraints_file)

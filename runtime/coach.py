@@ -26,7 +26,7 @@ import numpy as np
 
 from .bundle import Bundle, BundleError
 from .constraints import Constraints
-from .coordinates import INDEX, to_origin
+from .coordinates import INDEX
 from .errors import BigeError
 from .fk_params import pack
 from .kinematics import forward_kinematics
@@ -34,7 +34,7 @@ from .motion import Motion
 from .objective import Objective
 from .scoring import score_reps
 from .search import Sample, SearchConfig, search
-from .segment import find_reps
+from .segment import find_reps, rep_kinematics
 from .skeleton import Skeleton
 
 
@@ -62,11 +62,6 @@ class Coaching:
     candidates: int
     candidates_met: int
     timing: dict
-
-    @property
-    def duration(self) -> float:
-        start, end = self.spans[self.rep]
-        return end - start
 
 
 def joint_distance(a: np.ndarray, b: np.ndarray, skeleton: Skeleton) -> np.ndarray:
@@ -105,8 +100,7 @@ def coach(motion: Motion, constraints: Constraints, bundle: Bundle, skeleton: Sk
         raise BigeError(f"{motion.name or 'the motion'}: no squat repetition found to coach")
     spans = [(r.start, r.end) for r in reps]
     frames = bundle.frames
-    parts = [to_origin(motion.between(s, e).resample_frames(frames).q) for s, e in spans]
-    athlete_q, offsets = np.stack([p[0] for p in parts]), np.stack([p[1] for p in parts])
+    athlete_q, offsets = rep_kinematics(motion, spans, frames)
     latents = bundle.encode(athlete_q)
     fk_params = personal_fk_params(bundle, skeleton)
     body = skeleton or bundle.skeleton

@@ -35,7 +35,7 @@ class Objective:
 
     def terms(self, c: Candidates) -> dict[str, Array]:
         """Every term with a non-zero weight, each (B,), before weighting."""
-        k, w = self.constraints, self.constraints.weights
+        k, w = self.constraints, self.weights
         out: dict[str, Array] = {}
         if w["tilt"]:
             out["tilt"] = T.tilt(c.q, c.activations, k.tilt_band_deg, k.muscle)

@@ -24,10 +24,10 @@ import numpy as np
 
 from .bundle import Bundle
 from .camera import Camera
-from .coordinates import INDEX, MUSCLES, to_origin
+from .coordinates import INDEX, MUSCLES
 from .errors import BigeError
 from .motion import Motion
-from .segment import find_reps
+from .segment import find_reps, rep_kinematics
 from .skeleton import Skeleton
 from .video import VideoSource, VideoWriter
 
@@ -84,10 +84,11 @@ class Track:
 
 
 def _lerp(array: np.ndarray, frame: float) -> np.ndarray:
-    i = min(int(frame), len(array) - 2) if len(array) > 1 else 0
-    w = frame - i
+    """array[frame] for a fractional frame index, linearly interpolated."""
     if len(array) == 1:
         return array[0]
+    i = min(int(frame), len(array) - 2)
+    w = frame - i
     return array[i] * (1 - w) + array[i + 1] * w
 
 
@@ -104,7 +105,7 @@ def rep_spans(motion: Motion) -> list[tuple[float, float]]:
 
 def _activations(bundle: Bundle, motion: Motion, reps: list[tuple[float, float]], muscle: str) -> np.ndarray:
     """(reps, F, 2) surrogate activations of `muscle` (right, left) over each rep's cycle."""
-    qs = np.stack([to_origin(motion.between(s, e).resample_frames(bundle.frames).q)[0] for s, e in reps])
+    qs, _ = rep_kinematics(motion, reps, bundle.frames)
     a = bundle.activations(bundle.normalise(qs))
     return a[..., [MUSCLES.index(f"{muscle}_r"), MUSCLES.index(f"{muscle}_l")]].astype(np.float64)
 
@@ -213,14 +214,14 @@ class Painter:
         y = self.ground_px - self.scale * p[..., 1]
         return np.stack([x, y], axis=-1)
 
-    def to_world(self, track: Track, p: np.ndarray) -> np.ndarray:
+    def to_world(self, p: np.ndarray) -> np.ndarray:
         """Display frame -> the athlete's ground frame (targets stand where the athlete stands)."""
         athlete = self.tracks[0]
         return p @ _yaw(athlete.heading).T + athlete.origin
 
-    def to_video(self, track: Track, p: np.ndarray) -> np.ndarray:
+    def to_video(self, p: np.ndarray) -> np.ndarray:
         assert self.camera is not None and self.video is not None
-        pixels = self.camera.project(self.to_world(track, p))
+        pixels = self.camera.project(self.to_world(p))
         return pixels * (self.video_width / self.video.size[0])
 
     # ------------------------------------------------------------ drawing
@@ -252,19 +253,17 @@ class Painter:
     def _blend(self, image: np.ndarray, layer: np.ndarray, mask: np.ndarray) -> None:
         image[mask] = (GHOST_ALPHA * layer[mask] + (1 - GHOST_ALPHA) * image[mask]).astype(np.uint8)
 
-    def _draw_tracks(self, image: np.ndarray, project: Callable[[Track, np.ndarray], np.ndarray],
-                     frame: Frame) -> dict[int, np.ndarray]:
-        """Ghosts first (translucent), the athlete on top. Returns each track's 2D joints."""
+    def _draw_tracks(self, image: np.ndarray, project: Callable[[np.ndarray], np.ndarray],
+                     frame: Frame) -> None:
+        """Ghosts first (translucent), the athlete on top."""
         import cv2
 
-        out = {}
         order = sorted(range(len(self.tracks)), key=lambda i: not self.tracks[i].ghost)
         for i in order:
             track = self.tracks[i]
-            joints = project(track, _lerp(track.joints, frame.frames[i]))
-            contacts = project(track, _lerp(track.contacts, frame.frames[i]))
+            joints = project(_lerp(track.joints, frame.frames[i]))
+            contacts = project(_lerp(track.contacts, frame.frames[i]))
             feet = [contacts[f] for f in self.shape.feet]
-            out[i] = joints
             if track.ghost:
                 layer = np.zeros_like(image)
                 self._skeleton(layer, joints, feet, track.color, 5)
@@ -276,7 +275,6 @@ class Painter:
                 x, y = joints[k]
                 cv2.putText(image, f"{degrees:.0f}", (int(x) + 8, int(y)), FONT, 0.45, track.color, 1,
                             cv2.LINE_AA)
-        return out
 
     def view_panel(self, view: str, frame: Frame) -> np.ndarray:
         import cv2
@@ -294,7 +292,7 @@ class Painter:
                     cv2.line(image, (x, y), (x + 8, y), track.color, 1)
                 if i == 0:
                     cv2.putText(image, "depth", (4, y - 4), FONT, 0.4, track.color, 1, cv2.LINE_AA)
-        self._draw_tracks(image, lambda t, p: self.to_view(view, p), frame)
+        self._draw_tracks(image, lambda p: self.to_view(view, p), frame)
         cv2.putText(image, "sagittal (right side)" if view == "side" else "frontal", (10, 22), FONT,
                     0.55, TEXT, 1, cv2.LINE_AA)
         return image

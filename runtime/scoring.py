@@ -10,19 +10,13 @@ import numpy as np
 from . import terms as T
 from .bundle import Bundle
 from .constraints import Constraints
-from .coordinates import INDEX, to_origin
+from .coordinates import INDEX
 from .generate import table3_per_sample
 from .kinematics import forward_kinematics
-from .motion import Motion
 from .motion_io import read_motion
 from .objective import Candidates, Objective
-from .segment import find_reps
+from .segment import find_reps, rep_kinematics
 from .skeleton import Skeleton
-
-
-def rep_q(motion: Motion, spans: list[tuple[float, float]], frames: int) -> np.ndarray:
-    """(reps, frames, 33) each rep resampled to the bundle's frames, pelvis (x, z) from zero."""
-    return np.stack([to_origin(motion.between(s, e).resample_frames(frames).q)[0] for s, e in spans])
 
 
 def score_reps(b: Bundle, q: np.ndarray, durations: list[float], constraints: Constraints,
@@ -61,7 +55,7 @@ def score_motion(path: Path, constraints: Constraints, bundle: Path | None = Non
     b = Bundle.open(bundle)
     reps = find_reps(motion)
     spans = [(r.start, r.end) for r in reps] or [(float(motion.time[0]), float(motion.time[-1]))]
-    q = rep_q(motion, spans, b.frames)
+    q, _ = rep_kinematics(motion, spans, b.frames)
     scores = score_reps(b, q, [e - s for s, e in spans], constraints)
     out = [{"rep": i + 1, "start": round(float(s), 3), "end": round(float(e), 3), **row}
            for i, ((s, e), row) in enumerate(zip(spans, scores, strict=True))]

@@ -23,6 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .coordinates import to_origin
 from .motion import Motion
 
 
@@ -99,3 +100,11 @@ def find_reps(
             )
         )
     return reps
+
+
+def rep_kinematics(motion: Motion, spans: list[tuple[float, float]], frames: int
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """Each rep resampled to `frames` with its pelvis (x, z) moved to start at zero: q (reps,
+    frames, 33), and the (tx, tz) removed from each rep (reps, 2)."""
+    parts = [to_origin(motion.between(s, e).resample_frames(frames).q) for s, e in spans]
+    return np.stack([p[0] for p in parts]), np.stack([p[1] for p in parts])

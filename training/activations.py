@@ -154,16 +154,19 @@ def run_job(job: RepJob, folder: Path) -> dict:
 
 
 def plan(dataset_dir: Path, generic_model: Path, physiology: bool = False,
-         only: Callable[[dict], bool] | None = None) -> list[RepJob]:
-    """The jobs for every original rep that has no activations yet."""
+         only: Callable[[dict], bool] | None = None, include_done: bool = False,
+         measured_grf: bool = True) -> list[RepJob]:
+    """The jobs for every original rep that has no activations yet (every original rep with
+    `include_done`); `measured_grf=False` leaves out the force plates (estimated GRFs only)."""
     data = load_dataset(dataset_dir)
     subjects = data.manifest["subjects"]
     jobs = []
     for i, rep in enumerate(data.manifest["reps"]):
-        if rep["mirrored"] or data.arrays["has_activations"][i] or (only and not only(rep)):
+        done = data.arrays["has_activations"][i] and not include_done
+        if rep["mirrored"] or done or (only and not only(rep)):
             continue
         model = subjects[rep["subject"]].get("model") or str(generic_model)
-        grf = measured_grf_file(Path(rep["source"]))
+        grf = measured_grf_file(Path(rep["source"])) if measured_grf else None
         jobs.append(RepJob(
             key=rep_key(rep), source=rep["source"], start=rep["start"], end=rep["end"],
             q=data.arrays["q"][i], model=model, grf_file=None if grf is None else str(grf),
