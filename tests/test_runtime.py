@@ -193,3 +193,53 @@ def test_export_parity_on_held_out_reps(tiny_bundle: Path) -> None:
     out = b.evaluate(latents)
     feet = b.fk(out["q"].astype(np.float64)).contact_points
     assert np.abs(out["contacts"] - feet).max() <= 1e-5
+
+
+def test_generated_files_open_in_opensim(tiny_bundle: Path, tmp_path: Path) -> None:
+    """What `bige generate` writes is read by OpenSim itself, every column names a coordinate or a
+    muscle of LaiUhlrich2022, and the model posed from the file puts its bodies where bige's FK
+    does."""
+    opensim = pytest.importorskip("opensim", reason="the opensim extra is not installed")
+    from conftest import data_path
+
+    from bige.runtime import read_motion
+    from bige.runtime.cli import main
+    from bige.runtime.kinematics import forward_kinematics
+    from bige.runtime.skeleton import read_skeleton
+
+    model_path = data_path("models/LaiUhlrich2022.osim")
+    out = tmp_path / "gen"
+    with pytest.raises(SystemExit) as done:
+        main(["generate", "--bundle", str(tiny_bundle), "--n", "2", "--generations", "2",
+              "--preset", "vasmed_025_035", "--out", str(out)])
+    assert done.value.code == 0
+    model = opensim.Model(str(model_path))
+    state = model.initSystem()
+    coordinates = model.getCoordinateSet()
+    skeleton = read_skeleton(model_path)
+    for mot in sorted(out.glob("sample_*.mot")):
+        table = opensim.TimeSeriesTable(str(mot))
+        labels = list(table.getColumnLabels())
+        assert table.getTableMetaDataAsString("inDegrees") == "yes"
+        assert sorted(labels) == sorted(coordinates.get(i).getName() for i in range(coordinates.getSize()))
+        values = table.getMatrix().to_numpy()
+        motion = read_motion(mot)
+        pose = forward_kinematics(skeleton, motion.q)
+        for frame in (0, len(values) // 2):
+            for k, label in enumerate(labels):
+                coordinate = coordinates.get(label)
+                radians = coordinate.getMotionType() == 1 and not label.endswith("_beta")
+                value = np.radians(values[frame, k]) if radians else values[frame, k]
+                coordinate.setValue(state, float(value), False)
+            model.realizePosition(state)
+            for b, name in enumerate(skeleton.body_names):
+                if name == "ground":
+                    continue
+                where = model.getBodySet().get(name).getPositionInGround(state).to_numpy()
+                np.testing.assert_allclose(where, pose.body_positions[frame, b], atol=1e-5)
+        activations = opensim.TimeSeriesTable(str(out / f"{mot.stem}_activations.sto"))
+        muscles = model.getMuscles()
+        names = [label.removesuffix("/activation") for label in activations.getColumnLabels()]
+        assert len(names) == muscles.getSize() == 80
+        assert all(muscles.contains(name) for name in names)
+        assert activations.getNumRows() == table.getNumRows()
