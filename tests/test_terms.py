@@ -78,7 +78,7 @@ def test_presets_ship_the_paper_bands() -> None:
     changed = {"muscle_activation", "angular_velocity"}        # each explained in the preset file
     assert {k: v for k, v in band.weights.items() if k not in changed} == {
         k: v for k, v in TABLE3_WEIGHTS.items() if k not in changed}
-    assert band.weights["angular_velocity"] == 0.05 and band.tilt_band_deg == (-40.0, -27.0)
+    assert band.weights["angular_velocity"] == 0.0 and band.tilt_band_deg == (-40.0, -27.0)
     with pytest.raises(BigeError, match="unknown preset 'nope'; available: deep_symmetric"):
         load_preset("nope")
 
