@@ -1,6 +1,9 @@
 """The paper's Tables 2 and 3 on our data: Reference (held-out real reps), VQ-VAE (unguided
 samples), BIGE-gradient (Adam guidance, the paper's method), and BIGE-search (the CPU runtime,
 when a bundle is given), for each of the paper's three vastus medialis bands, both variants.
+A further row, Training reps (the training subjects' own real squats), shows how close to the
+held-out subject real squats of other people come: the floor of what any generator of
+training-like squats can reach in fidelity.
 
     python benchmarks/tables.py --models cache/models --dataset cache/dataset \
         [--bundle cache/bundle] [--iterations 3000] [--n 20]
@@ -69,6 +72,10 @@ def run(models_dir: Path, dataset_dir: Path, bundle_dir: Path | None, iterations
 
     q_ref = data.arrays["q"][test]
     reference = motion_set(q_ref, data.arrays["duration"][test], predict(models, q_ref))
+    own = data.select("train", mirrored=False)
+    own = own[data.arrays["activity"][own] == "squat"]
+    q_own = data.arrays["q"][own]
+    training_reps = motion_set(q_own, data.arrays["duration"][own], predict(models, q_own))
     rng = np.random.default_rng(0)
     with torch.no_grad():
         q_vq = models.candidates(models.vqvae.codebook.lookup(
@@ -76,15 +83,17 @@ def run(models_dir: Path, dataset_dir: Path, bundle_dir: Path | None, iterations
     unguided = motion_set(q_vq, np.full(n, duration), predict(models, q_vq))
 
     report: dict = {"n": n, "iterations": iterations, "reference_reps": int(len(test)),
+                    "training_reps": int(len(own)),
                     "holdout": data.manifest["config"]["holdout"], "bands": {}}
     for preset, band in BANDS.items():
         constraints = load_preset(preset)
         started = time.perf_counter()
         result = guide(models, constraints, n, GuideConfig(iterations=iterations))
         gradient_s = time.perf_counter() - started
-        rows = {"Reference": reference, "VQ-VAE": unguided,
+        rows = {"Reference": reference, "Training reps": training_reps, "VQ-VAE": unguided,
                 "BIGE-gradient": motion_set(result["q"], np.full(n, duration), result["activations"])}
-        shares = {"VQ-VAE": in_band(unguided.activations, band),
+        shares = {"Training reps": in_band(training_reps.activations, band),
+                  "VQ-VAE": in_band(unguided.activations, band),
                   "BIGE-gradient": in_band(result["activations"], band),
                   "Reference": in_band(reference.activations, band)}
         timing = {"BIGE-gradient": round(gradient_s, 1)}
@@ -110,7 +119,7 @@ def run(models_dir: Path, dataset_dir: Path, bundle_dir: Path | None, iterations
                 name: {"closer_than_vqvae_table3": closer_columns(table[name], base, table["Reference"]),
                        "fidelity_ratio_vs_vqvae": base["fidelity"]["mean"]
                        / max(table[name]["fidelity"]["mean"], 1e-12)}
-                for name in rows if name.startswith("BIGE")}
+                for name in rows if name.startswith("BIGE") or name == "Training reps"}
         report["bands"][preset] = {"band": band, "in_band_share": shares, "tables": tables,
                                    "checks": checks, "seconds": timing}
     return report
@@ -119,8 +128,12 @@ def run(models_dir: Path, dataset_dir: Path, bundle_dir: Path | None, iterations
 def markdown(report: dict) -> str:
     lines = ["# Tables 2 and 3 on our data", "",
              f"{report['n']} samples per generated row; Reference = {report['reference_reps']} held-out "
-             f"real reps ({', '.join(report['holdout'])}); gradient guidance {report['iterations']} "
-             "Adam iterations. Activations of every row are the surrogate's.", ""]
+             f"real reps ({', '.join(report['holdout'])}); Training reps = the "
+             f"{report['training_reps']} real squat reps of the training subjects; gradient guidance "
+             f"{report['iterations']} Adam iterations. Activations of every row are the surrogate's.",
+             "", "Training reps is no generator: its fidelity is how close other people's real squats "
+             "come to the held-out subject, the floor for samples that look like the training data.",
+             ""]
     for preset, band in report["bands"].items():
         lines += [f"## Band {band['band']} ({preset})", "",
                   "Share of samples with both sides' peak vastus medialis in the band: " + ", ".join(
