@@ -54,7 +54,8 @@ def gemm_flops(threads: int, size: int = 1024, repeats: int = 10) -> float:
 
 
 def graph_flops(path: Path, batch: int, tokens: int) -> float:
-    """Multiply-adds x 2 of the Conv, MatMul and Gemm nodes of an ONNX graph at a batch size."""
+    """Multiply-adds x 2 of the Conv, MatMul and Gemm nodes of an ONNX graph at a batch size
+    (`tokens`: the length of the inputs' second axis)."""
     import onnx
     from onnx import shape_inference
 
@@ -98,6 +99,26 @@ def pipeline_throughput(bundle: Bundle, batch: int = 64, repeats: int = 5) -> di
             "flop_per_s": flops / seconds}
 
 
+def pipeline_parts(bundle: Bundle, gemm: float, batch: int = 64, repeats: int = 5) -> dict:
+    """Where the pipeline's time goes: the decoder and the surrogate graphs run on their own, each
+    with its FLOP/s against the GEMM; the rest (foot FK, the objective's inputs) by difference."""
+    latents = bundle.codebook[bundle.bank_codes[np.arange(batch) % len(bundle.bank_codes)]]
+    x, _ = bundle.decode_latents(latents)
+    runs = {"decoder": (lambda: bundle.decode_latents(latents), bundle.tokens),
+            "surrogate": (lambda: bundle.activations(x), bundle.frames)}
+    parts = {}
+    for name, (call, length) in runs.items():
+        call()
+        started = time.perf_counter()
+        for _ in range(repeats):
+            call()
+        seconds = (time.perf_counter() - started) / repeats
+        flops = graph_flops(bundle.path / f"{name}.onnx", batch, length)
+        parts[name] = {"ms": seconds * 1000, "graph_flop": flops, "flop_per_s": flops / seconds,
+                       "ratio_to_gemm": flops / seconds / gemm}
+    return parts
+
+
 def gradient_reference(models: Path, dataset: Path, n: int, iterations: int) -> dict:
     import torch
 
@@ -109,7 +130,7 @@ def gradient_reference(models: Path, dataset: Path, n: int, iterations: int) -> 
     m = Models.load(models, data.arrays["q"][data.select("train")])
     result = guide(m, load_preset(PRESET), n, GuideConfig(iterations=iterations))
     return {"objective_mean": float(np.mean(result["objective"])), "wall_s": result["seconds"],
-            "iterations": iterations, "n": n}
+            "iterations": iterations, "n": n, "trace": result["trace"]}
 
 
 def time_to_reach(bundle: Bundle, n: int, target: float, config: SearchConfig, budget_s: float) -> dict:
@@ -153,20 +174,39 @@ def surrogate_vs_static_optimisation(bundle: Bundle, dataset: Path) -> dict:
             "ratio_so_over_surrogate": so / per_frame}
 
 
-def scaling(bundle: Bundle, config: SearchConfig) -> dict:
+def scaling(bundle: Bundle, config: SearchConfig, models: Path) -> dict:
+    """Search wall time against n, and pipeline time per candidate against frames per sample. A
+    bundle's graphs hold one length, so the pipeline is exported anew, from the same checkpoints,
+    at 64, 100 and 160 frames."""
+    import onnxruntime as ort
+
+    from bige.export.bundle import export_pipeline
+    from bige.training.train_surrogate import load_surrogate
+    from bige.training.train_vqvae import load_vqvae
+
     objective = Objective(load_preset(PRESET), bank=bundle.bank)
     by_n = {}
     for n in (1, 5, 20, 80):
         _, timing = search(bundle, objective, n, config)
         by_n[n] = round(timing["wall_s"], 2)
+    vqvae, norm, _ = load_vqvae(models / "vqvae.pt")
+    surrogate, _ = load_surrogate(models / "surrogate.pt")
+    options = ort.SessionOptions()
+    options.intra_op_num_threads, options.inter_op_num_threads = 1, 1
     by_frames = {}
-    for tokens in (16, 25, 40):
-        latents = bundle.codebook[np.random.default_rng(0).integers(0, len(bundle.codebook), (64, tokens))]
-        bundle.evaluate(latents)
-        started = time.perf_counter()
-        for _ in range(3):
-            bundle.evaluate(latents)
-        by_frames[tokens * 4] = round((time.perf_counter() - started) / 3 / 64 * 1000, 3)
+    with tempfile.TemporaryDirectory() as folder:
+        for tokens in (16, 25, 40):
+            path = Path(folder) / f"pipeline_{tokens}.onnx"
+            _, params = export_pipeline(vqvae, surrogate, norm, bundle.skeleton, tokens, path)
+            session = ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
+            codes = np.random.default_rng(0).integers(0, len(bundle.codebook), (64, tokens))
+            feed = {"latents": bundle.codebook[codes].astype(np.float32),
+                    "params": params.astype(np.float32)}
+            session.run(None, feed)
+            started = time.perf_counter()
+            for _ in range(3):
+                session.run(None, feed)
+            by_frames[tokens * 4] = round((time.perf_counter() - started) / 3 / 64 * 1000, 3)
     return {"generate_wall_s_by_n": by_n, "pipeline_ms_per_candidate_by_frames": by_frames}
 
 
@@ -192,20 +232,33 @@ def main() -> None:
         throughput = pipeline_throughput(bundle)
         report["pipeline"] = throughput | {"gemm_flop_per_s_1_thread": gemm,
                                            "ratio_to_gemm": throughput["flop_per_s"] / gemm}
+        parts_ms = pipeline_parts(bundle, gemm)
+        rest = 64 / throughput["candidates_per_s"] * 1000 - sum(p["ms"] for p in parts_ms.values())
+        report["pipeline"]["parts"] = parts_ms | {"rest_ms": rest}
+    save("runtime", report)
     if "search" in parts:
         reference = gradient_reference(args.models, args.dataset, 20, iterations)
         reached = time_to_reach(bundle, 20, reference["objective_mean"], config, 0.2 * reference["wall_s"])
+        # the other way round: when gradient guidance (mean objective per Adam step, steps of
+        # equal cost) first reaches what the search finishes with
+        trace = np.array(reference.pop("trace"))
+        better = np.flatnonzero(trace <= reached["final_objective_mean"])
+        reference["time_to_search_final_s"] = (
+            float((better[0] + 1) * reference["wall_s"] / len(trace)) if better.size else None)
         report["search_vs_gradient"] = {
             "gradient": reference, "search": reached,
             "ratio": (reached["time_to_target_s"] / reference["wall_s"]
                       if reached["time_to_target_s"] is not None else None)}
         report["outside_onnxruntime_share"] = reached["outside_onnxruntime_share"]
+    save("runtime", report)
     if "memory" in parts:
         report["peak_rss_mb_generate_n20"] = peak_memory_of_generate(args.bundle, 20)
+    save("runtime", report)
     if "surrogate" in parts:
         report["surrogate_vs_static_optimisation"] = surrogate_vs_static_optimisation(bundle, args.dataset)
+    save("runtime", report)
     if "scaling" in parts:
-        report["scaling"] = scaling(bundle, config)
+        report["scaling"] = scaling(bundle, config, args.models)
     save("runtime", report)
     print(json.dumps(report, indent=1))
 

@@ -29,12 +29,14 @@ from bige.export.fk import OPSET, export_fk
 from bige.runtime.bundle import sha256
 from bige.runtime.coordinates import COORDINATES, MUSCLES
 from bige.runtime.errors import BigeError
-from bige.runtime.fk_params import pack
+from bige.runtime.fk_params import Layout, pack
 from bige.runtime.skeleton import Skeleton, default_skeleton
 from bige.training.dataset import load_dataset
 from bige.training.fk import ForwardKinematics
+from bige.training.surrogate import Surrogate
 from bige.training.train_surrogate import load_surrogate
-from bige.training.train_vqvae import load_vqvae
+from bige.training.train_vqvae import Normalisation, load_vqvae
+from bige.training.vqvae import VQVAE
 
 FORMAT_VERSION = 1
 
@@ -84,6 +86,32 @@ def _export(module: torch.nn.Module, example: torch.Tensor, path: Path, inp: str
     tmp.replace(path)
 
 
+def export_pipeline(vqvae: VQVAE, surrogate: Surrogate, norm: Normalisation, skeleton: Skeleton,
+                    tokens: int, path: Path) -> tuple[Layout, np.ndarray]:
+    """The search's one graph (latents -> decoder -> foot-chain FK and surrogate) for motions of
+    `tokens` tokens. The batch axis is dynamic; the length is fixed by the trace (the legacy
+    exporter bakes the attention's reshape sizes), so a bundle holds it for its own frame count.
+    Returns the foot chain's layout and default parameters."""
+    feet_layout, feet_params = pack(skeleton.foot_chain())
+    pipeline = _Pipeline(vqvae, surrogate, ForwardKinematics(feet_layout, feet_params), norm.mean, norm.std)
+    batch_frames = {0: "batch", 1: "frames"}
+    previous = torch.backends.mha.get_fastpath_enabled()
+    torch.backends.mha.set_fastpath_enabled(False)
+    try:
+        tmp = path.with_name(f".{path.name}.tmp")
+        torch.onnx.export(
+            pipeline.eval(),
+            (torch.zeros(2, tokens, vqvae.config.code_dim), torch.tensor(feet_params, dtype=torch.float32)),
+            str(tmp), dynamo=False, opset_version=OPSET, input_names=["latents", "params"],
+            output_names=["x", "q", "contacts", "activations"],
+            dynamic_axes={"latents": {0: "batch", 1: "tokens"}, "x": batch_frames, "q": batch_frames,
+                          "contacts": batch_frames, "activations": batch_frames})
+        tmp.replace(path)
+    finally:
+        torch.backends.mha.set_fastpath_enabled(previous)
+    return feet_layout, feet_params
+
+
 def export_bundle(checkpoints: Path, dataset_dir: Path, out: Path,
                   skeleton: Skeleton | None = None) -> dict:
     """Write a bundle from OUT-of-training checkpoints (vqvae.pt, surrogate.pt) and the dataset
@@ -127,21 +155,9 @@ def export_bundle(checkpoints: Path, dataset_dir: Path, out: Path,
     fk_info = export_fk(skeleton, out / "fk.onnx")
     np.save(out / "fk_params.npy", fk_info.pop("default_params"))
 
-    feet_layout, feet_params = pack(skeleton.foot_chain())
-    pipeline = _Pipeline(vqvae, surrogate, ForwardKinematics(feet_layout, feet_params), norm.mean, norm.std)
+    feet_layout, feet_params = export_pipeline(vqvae, surrogate, norm, skeleton, tokens,
+                                               out / "pipeline.onnx")
     np.save(out / "pipeline_fk_params.npy", feet_params.astype(np.float32))
-    torch.backends.mha.set_fastpath_enabled(False)
-    try:
-        tmp = out / ".pipeline.onnx.tmp"
-        torch.onnx.export(
-            pipeline.eval(), (torch.zeros(2, tokens, d), torch.tensor(feet_params, dtype=torch.float32)),
-            str(tmp), dynamo=False, opset_version=OPSET, input_names=["latents", "params"],
-            output_names=["x", "q", "contacts", "activations"],
-            dynamic_axes={"latents": batch_tokens, "x": batch_frames, "q": batch_frames,
-                          "contacts": batch_frames, "activations": batch_frames})
-        tmp.replace(out / "pipeline.onnx")
-    finally:
-        torch.backends.mha.set_fastpath_enabled(previous)
     fk_info["pipeline_signature"] = feet_layout.signature()
 
     durations = data.arrays["duration"][train]
