@@ -19,14 +19,12 @@ from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
-import torch
 from results_io import RESULTS, save
-from tables import BANDS, TABLE3, closer_columns, in_band, motion_set, predict
+from tables import BANDS, TABLE3, closer_columns, in_band, motion_set, setting
 
 from bige.runtime.constraints import Constraints, load_preset
 from bige.runtime.metrics import evaluate
-from bige.training.dataset import load_dataset
-from bige.training.guide import GuideConfig, Models, guide
+from bige.training.guide import GuideConfig, guide
 
 
 def apply_spec(constraints: Constraints, spec: str) -> Constraints:
@@ -42,24 +40,15 @@ def apply_spec(constraints: Constraints, spec: str) -> Constraints:
 
 def run(preset: str, specs: list[str], models_dir: Path, dataset_dir: Path, iterations: int,
         n: int) -> dict:
-    torch.set_num_threads(2)
-    data = load_dataset(dataset_dir)
-    train, test = data.select("train"), data.select("test", mirrored=False)
-    models = Models.load(models_dir, data.arrays["q"][train])
-    duration = float(np.median(data.arrays["duration"][train]))
-    q_ref = data.arrays["q"][test]
-    reference = motion_set(q_ref, data.arrays["duration"][test], predict(models, q_ref))
-    with torch.no_grad():
-        q_vq = models.candidates(models.vqvae.codebook.lookup(
-            torch.tensor(models.unguided_indices(n, np.random.default_rng(0))))).q.numpy()
-    unguided = motion_set(q_vq, np.full(n, duration), predict(models, q_vq))
+    setup = setting(models_dir, dataset_dir, n)
+    reference, unguided = setup.reference, setup.unguided
     band = BANDS[preset]
     report: dict = {"preset": preset, "iterations": iterations, "n": n, "runs": []}
     for spec in specs:
         constraints = apply_spec(load_preset(preset), spec)
         started = time.perf_counter()
-        result = guide(models, constraints, n, GuideConfig(iterations=iterations))
-        guided = motion_set(result["q"], np.full(n, duration), result["activations"])
+        result = guide(setup.models, constraints, n, GuideConfig(iterations=iterations))
+        guided = motion_set(result["q"], np.full(n, setup.duration), result["activations"])
         run_report: dict = {"spec": spec or "(preset)", "seconds": round(time.perf_counter() - started, 1),
                             "in_band": in_band(result["activations"], band)}
         for variant in ("paper", "corrected"):

@@ -87,8 +87,13 @@ def graph_flops(path: Path, batch: int, tokens: int) -> float:
     return float(total)
 
 
+def bank_latents(bundle: Bundle, batch: int) -> np.ndarray:
+    """(batch, L, D) code vectors of the training reps, repeated as needed."""
+    return bundle.codebook[bundle.bank_codes[np.arange(batch) % len(bundle.bank_codes)]]
+
+
 def pipeline_throughput(bundle: Bundle, batch: int = 64, repeats: int = 5) -> dict:
-    latents = bundle.codebook[bundle.bank_codes[np.arange(batch) % len(bundle.bank_codes)]]
+    latents = bank_latents(bundle, batch)
     bundle.evaluate(latents)
     started = time.perf_counter()
     for _ in range(repeats):
@@ -102,7 +107,7 @@ def pipeline_throughput(bundle: Bundle, batch: int = 64, repeats: int = 5) -> di
 def pipeline_parts(bundle: Bundle, gemm: float, batch: int = 64, repeats: int = 5) -> dict:
     """Where the pipeline's time goes: the decoder and the surrogate graphs run on their own, each
     with its FLOP/s against the GEMM; the rest (foot FK, the objective's inputs) by difference."""
-    latents = bundle.codebook[bundle.bank_codes[np.arange(batch) % len(bundle.bank_codes)]]
+    latents = bank_latents(bundle, batch)
     x, _ = bundle.decode_latents(latents)
     runs = {"decoder": (lambda: bundle.decode_latents(latents), bundle.tokens),
             "surrogate": (lambda: bundle.activations(x), bundle.frames)}
@@ -227,7 +232,7 @@ def main() -> None:
     report: dict = json.loads(earlier.read_text()) if earlier.exists() else {}
     report |= {"machine": {"cpus": __import__("os").cpu_count()}, "preset": PRESET}
 
-    if "pipeline" in parts:
+    def pipeline() -> None:
         gemm = gemm_flops(1)
         throughput = pipeline_throughput(bundle)
         report["pipeline"] = throughput | {"gemm_flop_per_s_1_thread": gemm,
@@ -235,8 +240,8 @@ def main() -> None:
         parts_ms = pipeline_parts(bundle, gemm)
         rest = 64 / throughput["candidates_per_s"] * 1000 - sum(p["ms"] for p in parts_ms.values())
         report["pipeline"]["parts"] = parts_ms | {"rest_ms": rest}
-    save("runtime", report)
-    if "search" in parts:
+
+    def search_vs_gradient() -> None:
         reference = gradient_reference(args.models, args.dataset, 20, iterations)
         reached = time_to_reach(bundle, 20, reference["objective_mean"], config, 0.2 * reference["wall_s"])
         # the other way round: when gradient guidance (mean objective per Adam step, steps of
@@ -250,16 +255,19 @@ def main() -> None:
             "ratio": (reached["time_to_target_s"] / reference["wall_s"]
                       if reached["time_to_target_s"] is not None else None)}
         report["outside_onnxruntime_share"] = reached["outside_onnxruntime_share"]
-    save("runtime", report)
-    if "memory" in parts:
-        report["peak_rss_mb_generate_n20"] = peak_memory_of_generate(args.bundle, 20)
-    save("runtime", report)
-    if "surrogate" in parts:
-        report["surrogate_vs_static_optimisation"] = surrogate_vs_static_optimisation(bundle, args.dataset)
-    save("runtime", report)
-    if "scaling" in parts:
-        report["scaling"] = scaling(bundle, config, args.models)
-    save("runtime", report)
+
+    runs = {
+        "pipeline": pipeline,
+        "search": search_vs_gradient,
+        "memory": lambda: report.update(peak_rss_mb_generate_n20=peak_memory_of_generate(args.bundle, 20)),
+        "surrogate": lambda: report.update(
+            surrogate_vs_static_optimisation=surrogate_vs_static_optimisation(bundle, args.dataset)),
+        "scaling": lambda: report.update(scaling=scaling(bundle, config, args.models)),
+    }
+    for name, run in runs.items():
+        if name in parts:
+            run()
+            save("runtime", report)     # after every part: a later failure keeps these figures
     print(json.dumps(report, indent=1))
 
 

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -62,38 +63,53 @@ def closer_columns(row: dict, baseline: dict, reference: dict) -> int:
     return count
 
 
-def run(models_dir: Path, dataset_dir: Path, bundle_dir: Path | None, iterations: int, n: int) -> dict:
+@dataclass
+class Setting:
+    """What every generated row is compared with, from the trained models and their dataset."""
+
+    models: Models
+    duration: float                 # seconds per generated sample: the training reps' median
+    reference: MotionSet            # the held-out subject's real reps
+    training_reps: MotionSet        # the training subjects' real squat reps (no mirrors)
+    unguided: MotionSet             # n VQ-VAE samples without guidance (seed 0)
+    holdout: list[str]
+
+
+def setting(models_dir: Path, dataset_dir: Path, n: int) -> Setting:
     torch.set_num_threads(2)
     data = load_dataset(dataset_dir)
     train = data.select("train")
-    test = data.select("test", mirrored=False)
     models = Models.load(models_dir, data.arrays["q"][train])
     duration = float(np.median(data.arrays["duration"][train]))
 
-    q_ref = data.arrays["q"][test]
-    reference = motion_set(q_ref, data.arrays["duration"][test], predict(models, q_ref))
+    def real(index: np.ndarray) -> MotionSet:
+        q = data.arrays["q"][index]
+        return motion_set(q, data.arrays["duration"][index], predict(models, q))
+
     own = data.select("train", mirrored=False)
-    own = own[data.arrays["activity"][own] == "squat"]
-    q_own = data.arrays["q"][own]
-    training_reps = motion_set(q_own, data.arrays["duration"][own], predict(models, q_own))
-    rng = np.random.default_rng(0)
     with torch.no_grad():
         q_vq = models.candidates(models.vqvae.codebook.lookup(
-            torch.tensor(models.unguided_indices(n, rng)))).q.numpy()
-    unguided = motion_set(q_vq, np.full(n, duration), predict(models, q_vq))
+            torch.tensor(models.unguided_indices(n, np.random.default_rng(0))))).q.numpy()
+    return Setting(models, duration, real(data.select("test", mirrored=False)),
+                   real(own[data.arrays["activity"][own] == "squat"]),
+                   motion_set(q_vq, np.full(n, duration), predict(models, q_vq)),
+                   list(data.manifest["config"]["holdout"]))
 
-    report: dict = {"n": n, "iterations": iterations, "reference_reps": int(len(test)),
-                    "training_reps": int(len(own)),
-                    "holdout": data.manifest["config"]["holdout"], "bands": {}}
+
+def run(models_dir: Path, dataset_dir: Path, bundle_dir: Path | None, iterations: int, n: int) -> dict:
+    setup = setting(models_dir, dataset_dir, n)
+    reference, duration = setup.reference, setup.duration
+    report: dict = {"n": n, "iterations": iterations, "reference_reps": len(reference.q),
+                    "training_reps": len(setup.training_reps.q), "holdout": setup.holdout, "bands": {}}
     for preset, band in BANDS.items():
         constraints = load_preset(preset)
         started = time.perf_counter()
-        result = guide(models, constraints, n, GuideConfig(iterations=iterations))
+        result = guide(setup.models, constraints, n, GuideConfig(iterations=iterations))
         gradient_s = time.perf_counter() - started
-        rows = {"Reference": reference, "Training reps": training_reps, "VQ-VAE": unguided,
+        rows = {"Reference": reference, "Training reps": setup.training_reps, "VQ-VAE": setup.unguided,
                 "BIGE-gradient": motion_set(result["q"], np.full(n, duration), result["activations"])}
-        shares = {"Training reps": in_band(training_reps.activations, band),
-                  "VQ-VAE": in_band(unguided.activations, band),
+        shares = {"Training reps": in_band(setup.training_reps.activations, band),
+                  "VQ-VAE": in_band(setup.unguided.activations, band),
                   "BIGE-gradient": in_band(result["activations"], band),
                   "Reference": in_band(reference.activations, band)}
         timing = {"BIGE-gradient": round(gradient_s, 1)}

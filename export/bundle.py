@@ -20,6 +20,8 @@ from __future__ import annotations
 
 import json
 import platform
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -86,6 +88,17 @@ def _export(module: torch.nn.Module, example: torch.Tensor, path: Path, inp: str
     tmp.replace(path)
 
 
+@contextmanager
+def _without_mha_fastpath() -> Iterator[None]:
+    """Trace attention through its plain ops, not the fused fast path (see the notes above)."""
+    previous = torch.backends.mha.get_fastpath_enabled()
+    torch.backends.mha.set_fastpath_enabled(False)
+    try:
+        yield
+    finally:
+        torch.backends.mha.set_fastpath_enabled(previous)
+
+
 def export_pipeline(vqvae: VQVAE, surrogate: Surrogate, norm: Normalisation, skeleton: Skeleton,
                     tokens: int, path: Path) -> tuple[Layout, np.ndarray]:
     """The search's one graph (latents -> decoder -> foot-chain FK and surrogate) for motions of
@@ -95,10 +108,8 @@ def export_pipeline(vqvae: VQVAE, surrogate: Surrogate, norm: Normalisation, ske
     feet_layout, feet_params = pack(skeleton.foot_chain())
     pipeline = _Pipeline(vqvae, surrogate, ForwardKinematics(feet_layout, feet_params), norm.mean, norm.std)
     batch_frames = {0: "batch", 1: "frames"}
-    previous = torch.backends.mha.get_fastpath_enabled()
-    torch.backends.mha.set_fastpath_enabled(False)
-    try:
-        tmp = path.with_name(f".{path.name}.tmp")
+    tmp = path.with_name(f".{path.name}.tmp")
+    with _without_mha_fastpath():
         torch.onnx.export(
             pipeline.eval(),
             (torch.zeros(2, tokens, vqvae.config.code_dim), torch.tensor(feet_params, dtype=torch.float32)),
@@ -106,9 +117,7 @@ def export_pipeline(vqvae: VQVAE, surrogate: Surrogate, norm: Normalisation, ske
             output_names=["x", "q", "contacts", "activations"],
             dynamic_axes={"latents": {0: "batch", 1: "tokens"}, "x": batch_frames, "q": batch_frames,
                           "contacts": batch_frames, "activations": batch_frames})
-        tmp.replace(path)
-    finally:
-        torch.backends.mha.set_fastpath_enabled(previous)
+    tmp.replace(path)
     return feet_layout, feet_params
 
 
@@ -145,13 +154,9 @@ def export_bundle(checkpoints: Path, dataset_dir: Path, out: Path,
             batch_tokens, batch_frames)
     _export(_DecoderCodes(vqvae), torch.zeros(2, tokens, dtype=torch.long), out / "decoder_codes.onnx",
             "codes", "x", batch_tokens, batch_frames)
-    previous = torch.backends.mha.get_fastpath_enabled()
-    torch.backends.mha.set_fastpath_enabled(False)
-    try:
+    with _without_mha_fastpath():
         _export(surrogate, torch.zeros(2, frames, 33), out / "surrogate.onnx", "x", "activations",
                 batch_frames, batch_frames)
-    finally:
-        torch.backends.mha.set_fastpath_enabled(previous)
     fk_info = export_fk(skeleton, out / "fk.onnx")
     np.save(out / "fk_params.npy", fk_info.pop("default_params"))
 

@@ -55,7 +55,7 @@ class Objective:
             out["depth"] = T.depth(c.q, k.depth_min_deg)
         if w["proximity"] and self.bank is not None and c.latents is not None:
             out["proximity"] = T.proximity(c.latents, self.bank)
-        if self.weights["likeness"] and self.target is not None:
+        if w["likeness"] and self.target is not None:
             out["likeness"] = T.likeness(c.q, self.target)
         return out
 
